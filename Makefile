@@ -1,0 +1,75 @@
+# Microbake: `make run` and `make test` work on a fresh Debian machine with nothing prepared.
+# They install the Debian packages they need (apt-get, only when missing), create .venv,
+# install the Python dependencies and build the native extension, then run.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+SHARED := ../shared
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Build the extension and the native tools with -Werror under CI.
+WERROR := $(if $(CI),ON,OFF)
+
+BUILD_PACKAGES := cmake g++ make ninja-build
+TEST_PACKAGES := clang-14 libclang-rt-14-dev
+
+.PHONY: run test lint format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps
+
+run: python-deps
+	@if [ -d $(SHARED)/vectors/bary/valid ]; then \
+	  $(BIN)/microbake bary info $(SHARED)/vectors/bary/valid/disp_dispc1_bird_lvl3_2tri.bary && \
+	  $(BIN)/microbake bary validate --strict $(SHARED)/vectors/bary/valid/*.bary; \
+	else echo "make run: $(SHARED)/vectors is missing; try: $(BIN)/microbake --help"; fi
+
+test: python-deps system-test-deps lint
+	MICROBAKE_WERROR=$(WERROR) $(BIN)/python -m pytest
+
+lint: python-deps
+	$(BIN)/ruff check api native/python tests bench
+	$(BIN)/ruff format --check api native/python tests bench
+	$(BIN)/mypy
+	$(BIN)/clang-format --dry-run --Werror native/include/microbake/*.h native/src/*.cpp \
+	  native/binding/*.cpp native/tools/*.cpp native/fuzz/*.cpp
+
+format: python-deps
+	$(BIN)/ruff format api native/python tests bench
+	$(BIN)/ruff check --fix api native/python tests bench
+	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/binding/*.cpp \
+	  native/tools/*.cpp native/fuzz/*.cpp
+
+# 10^6 random byte mutations of the valid vectors through the sanitizer build (not in CI).
+fuzz-mutations: native-tools
+	bash native/fuzz/run_mutations.sh 1000000
+
+# libFuzzer on the parser for FUZZ_SECONDS (default 300), corpus in build/fuzz-corpus.
+fuzz: system-test-deps
+	bash native/fuzz/run_libfuzzer.sh $${FUZZ_SECONDS:-300}
+
+native-tools: system-deps
+	cmake -S native -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Debug -DMICROBAKE_PYTHON=OFF \
+	  -DMICROBAKE_TOOLS=ON -DMICROBAKE_SANITIZE=ON -DMICROBAKE_WERROR=$(WERROR)
+	cmake --build build/asan
+
+system-deps:
+	@missing=""; for p in $(BUILD_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || missing="$$missing python3-venv"; \
+	if [ -n "$$missing" ]; then echo "installing Debian packages:$$missing"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; fi
+
+system-test-deps: system-deps
+	@missing=""; for p in $(TEST_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then echo "installing Debian packages:$$missing"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; fi
+
+# The editable install rebuilds the extension when native/ changed since the last build.
+python-deps: system-deps $(VENV)/.installed
+$(VENV)/.installed: pyproject.toml $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null)
+	[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.4"
+	$(BIN)/python -m pip install -q --no-build-isolation \
+	  -Ccmake.define.MICROBAKE_WERROR=$(WERROR) -e ".[dev]"
+	touch $@
+
+clean:
+	rm -rf build $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

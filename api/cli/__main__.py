@@ -1,0 +1,3 @@
+from microbake.api.cli import main
+
+main()

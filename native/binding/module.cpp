@@ -1,0 +1,266 @@
+// microbake._native: a thin nanobind layer over the C++ core. numpy arrays in, numpy arrays
+// and plain tuples out; argument checks at the boundary raise ValueError; no other logic.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "microbake/bary.h"
+#include "microbake/bird_curve.h"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+namespace mb = microbake;
+namespace bary = microbake::bary;
+
+namespace {
+
+using Bytes = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
+
+void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
+  if (level > max_level)
+    throw nb::value_error(("subdivision level " + std::to_string(level) + " is above " + std::to_string(max_level))
+                              .c_str());
+}
+
+void check_vertex(uint32_t u, uint32_t v, uint32_t level) {
+  check_level(level);
+  if (uint64_t(u) + v > (uint64_t(1) << level))
+    throw nb::value_error("micro-vertex (u, v) is outside the triangle: u + v > 2^level");
+}
+
+void check_cell(uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
+  check_level(level);
+  const uint64_t n = uint64_t(1) << level;
+  if (upper > 1 || uint64_t(u) + v + 1 + upper > n)
+    throw nb::value_error("grid cell is outside the triangle: u + v must be <= 2^level - 1 (lower) or - 2 (upper)");
+}
+
+void check_index(uint64_t index, uint64_t count, const char* what) {
+  if (index >= count) throw nb::index_error((std::string(what) + " index out of range").c_str());
+}
+
+template <class T>
+nb::ndarray<nb::numpy, T> owned_array(std::vector<T>&& v, std::initializer_list<size_t> shape) {
+  auto* heap = new std::vector<T>(std::move(v));
+  nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+  return nb::ndarray<nb::numpy, T>(heap->data(), shape, owner);
+}
+
+nb::tuple triangle_tuple(const mb::MicroTriangle& t) {
+  return nb::make_tuple(t.w.u, t.w.v, t.u.u, t.u.v, t.v.u, t.v.v, t.flipped);
+}
+
+Uuid4 uuid_tuple(const bary::Uuid& u) { return {u.words[0], u.words[1], u.words[2], u.words[3]}; }
+
+nb::tuple span_tuple(const bary::PropertySpan& s) {
+  return nb::make_tuple(s.table_index, s.offset, s.length, s.payload_offset, s.payload_length, s.payload_alignment);
+}
+
+nb::tuple validate(Bytes data) {
+  bary::FileLayout layout;
+  std::vector<bary::Problem> problems(64);
+  size_t n = bary::validate(data.data(), data.shape(0), nullptr, &layout, problems.data(), problems.size());
+  if (n > problems.size()) {
+    problems.resize(n);
+    n = bary::validate(data.data(), data.shape(0), nullptr, &layout, problems.data(), problems.size());
+  }
+  nb::list out;
+  char message[512];
+  for (size_t i = 0; i < n; ++i) {
+    const bary::Problem& p = problems[i];
+    bary::format_problem(p, message, sizeof(message));
+    out.append(nb::make_tuple(uint32_t(p.code), bary::problem_code_name(p.code), uint32_t(p.severity), p.property,
+                              p.table_index, p.group, p.triangle, p.value, p.expected, std::string(message)));
+  }
+  nb::dict spans, infos;
+  for (uint32_t i = 0; i < bary::kStdPropertyCount; ++i) {
+    const char* name = bary::std_property_name(bary::StdProperty(i));
+    spans[name] = span_tuple(layout.std[i]);
+    const auto& e = layout.element_info[i];
+    infos[name] = nb::make_tuple(e.element_format, e.element_count, e.element_byte_size, e.element_byte_alignment);
+  }
+  const auto& vi = layout.values_info;
+  nb::dict lay;
+  lay["readable"] = bool(layout.readable);
+  lay["total_byte_size"] = layout.header.total_byte_size;
+  lay["property_count"] = layout.property_count;
+  lay["spans"] = spans;
+  lay["element_info"] = infos;
+  lay["values_info"] = nb::make_tuple(vi.value_format, vi.value_layout, vi.value_frequency, vi.value_count,
+                                      vi.value_byte_size, vi.value_byte_alignment);
+  lay["group_count"] = layout.group_count;
+  lay["triangle_count"] = layout.triangle_count;
+  return nb::make_tuple(lay, out);
+}
+
+nb::list property_table(Bytes data) {
+  nb::list out;
+  bary::PropertyInfo pi;
+  for (uint64_t i = 0; bary::read_property_info(data.data(), data.shape(0), i, &pi); ++i)
+    out.append(nb::make_tuple(uuid_tuple(pi.id), pi.byte_offset, pi.byte_length, pi.supercompression_scheme,
+                              bary::find_std_property(pi.id)));
+  return out;
+}
+
+// properties: [(uuid4, info bytes, payload alignment, payload bytes)]
+nb::bytes serialize(const std::vector<std::tuple<Uuid4, Bytes, uint32_t, Bytes>>& properties) {
+  std::vector<bary::PropertyInput> in(properties.size());
+  for (size_t i = 0; i < properties.size(); ++i) {
+    const auto& [id, info, align, payload] = properties[i];
+    auto& p = in[i];
+    p.id = {{std::get<0>(id), std::get<1>(id), std::get<2>(id), std::get<3>(id)}};
+    p.info = info.data();
+    if (info.shape(0) > UINT32_MAX) throw nb::value_error("info struct too large");
+    p.info_size = uint32_t(info.shape(0));
+    p.payload_alignment = align;
+    p.payload = payload.data();
+    p.payload_size = payload.shape(0);
+  }
+  bary::WriteStatus st;
+  const uint64_t size = bary::serialized_size(in.data(), in.size(), &st);
+  switch (st) {
+    case bary::WriteStatus::Ok:
+      break;
+    case bary::WriteStatus::DuplicateStandard:
+      throw nb::value_error("a standard .bary property is given twice");
+    case bary::WriteStatus::BadAlignment:
+      throw nb::value_error("payload alignment must be a power of two");
+    default:
+      throw nb::value_error("the .bary file would be too large");
+  }
+  std::string out(size, '\0');
+  uint64_t written = 0;
+  st = bary::serialize(in.data(), in.size(), reinterpret_cast<uint8_t*>(out.data()), out.size(), &written);
+  if (st != bary::WriteStatus::Ok || written != size) throw nb::value_error("serialization failed");
+  return nb::bytes(out.data(), out.size());
+}
+
+}  // namespace
+
+NB_MODULE(_native, m) {
+  m.doc() = "Microbake's C++ core (bird curve, .bary). Use microbake.bary / microbake.layout instead.";
+  m.attr("MAX_BARY_LEVEL") = mb::kMaxBaryLevel;
+
+  // ---- bird curve ----
+  m.def("vertex_count", [](uint32_t level) { check_level(level); return mb::vertex_count(level); }, "level"_a);
+  m.def("triangle_count", [](uint32_t level) { check_level(level); return mb::triangle_count(level); }, "level"_a);
+  m.def("umajor_vertex_index", [](uint32_t u, uint32_t v, uint32_t level) {
+    check_vertex(u, v, level);
+    return mb::umajor_vertex_index(u, v, level);
+  }, "u"_a, "v"_a, "level"_a);
+  m.def("umajor_vertex", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::vertex_count(level), "vertex");
+    const auto p = mb::umajor_vertex(index, level);
+    return std::make_tuple(p.u, p.v);
+  }, "index"_a, "level"_a);
+  m.def("bird_vertex_index", [](uint32_t u, uint32_t v, uint32_t level) {
+    check_vertex(u, v, level);
+    return mb::bird_vertex_index(u, v, level);
+  }, "u"_a, "v"_a, "level"_a);
+  m.def("bird_vertex", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::vertex_count(level), "vertex");
+    const auto p = mb::bird_vertex(index, level);
+    return std::make_tuple(p.u, p.v);
+  }, "index"_a, "level"_a);
+  m.def("umajor_triangle_index", [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
+    check_cell(u, v, upper, level);
+    return mb::umajor_triangle_index({u, v, upper}, level);
+  }, "u"_a, "v"_a, "upper"_a, "level"_a);
+  m.def("umajor_triangle_cell", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::triangle_count(level), "triangle");
+    const auto c = mb::umajor_triangle_cell(index, level);
+    return std::make_tuple(c.u, c.v, c.upper);
+  }, "index"_a, "level"_a);
+  m.def("umajor_triangle", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::triangle_count(level), "triangle");
+    return triangle_tuple(mb::umajor_triangle(index, level));
+  }, "index"_a, "level"_a);
+  m.def("bird_triangle_index", [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
+    check_cell(u, v, upper, level);
+    return mb::bird_triangle_index({u, v, upper}, level);
+  }, "u"_a, "v"_a, "upper"_a, "level"_a);
+  m.def("bird_triangle_cell", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::triangle_count(level), "triangle");
+    const auto c = mb::bird_triangle_cell(index, level);
+    return std::make_tuple(c.u, c.v, c.upper);
+  }, "index"_a, "level"_a);
+  m.def("bird_triangle", [](uint32_t index, uint32_t level) {
+    check_level(level);
+    check_index(index, mb::triangle_count(level), "triangle");
+    return triangle_tuple(mb::bird_triangle(index, level));
+  }, "index"_a, "level"_a);
+  m.def("bird_triangle_at", [](float u, float v, uint32_t level) {
+    check_level(level);
+    return mb::bird_triangle_at(u, v, level);
+  }, "u"_a, "v"_a, "level"_a);
+  m.def("vertex_level", [](uint32_t u, uint32_t v, uint32_t level) {
+    check_vertex(u, v, level);
+    return mb::vertex_level(u, v, level);
+  }, "u"_a, "v"_a, "level"_a);
+  m.def("vertex_type", [](uint32_t u, uint32_t v, uint32_t level) {
+    check_vertex(u, v, level);
+    return uint32_t(mb::vertex_type(u, v, level));
+  }, "u"_a, "v"_a, "level"_a);
+  m.def("umajor_to_bird_vertices", [](uint32_t level) {
+    check_level(level, 12);
+    std::vector<uint32_t> out(mb::vertex_count(level));
+    mb::fill_umajor_to_bird_vertices(level, out.data());
+    const size_t n = out.size();
+    return owned_array(std::move(out), {n});
+  }, "level"_a);
+  m.def("bird_vertices", [](uint32_t level) {
+    check_level(level, 12);
+    std::vector<uint32_t> out(2 * size_t(mb::vertex_count(level)));
+    mb::fill_bird_vertices(level, out.data());
+    const size_t n = out.size() / 2;
+    return owned_array(std::move(out), {n, 2});
+  }, "level"_a);
+  m.def("bird_triangles", [](uint32_t level) {
+    check_level(level, 12);
+    std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
+    mb::fill_bird_triangles(level, out.data());
+    const size_t n = out.size() / 7;
+    return owned_array(std::move(out), {n, 7});
+  }, "level"_a);
+  m.def("umajor_triangles", [](uint32_t level) {
+    check_level(level, 12);
+    std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
+    mb::fill_umajor_triangles(level, out.data());
+    const size_t n = out.size() / 7;
+    return owned_array(std::move(out), {n, 7});
+  }, "level"_a);
+
+  // ---- .bary ----
+  nb::list names, ids, order;
+  for (uint32_t i = 0; i < bary::kStdPropertyCount; ++i) {
+    names.append(bary::std_property_name(bary::StdProperty(i)));
+    ids.append(uuid_tuple(bary::kStdPropertyIds[i]));
+    order.append(uint32_t(bary::kCanonicalOrder[i]));
+  }
+  m.attr("STD_PROPERTY_NAMES") = nb::tuple(names);
+  m.attr("STD_PROPERTY_IDS") = nb::tuple(ids);
+  m.attr("CANONICAL_ORDER") = nb::tuple(order);
+  m.def("std_property_info_size", [](uint32_t p) {
+    check_index(p, bary::kStdPropertyCount, "property");
+    return bary::std_property_info_size(bary::StdProperty(p));
+  }, "property"_a);
+  m.def("std_property_element_size", [](uint32_t p) {
+    check_index(p, bary::kStdPropertyCount, "property");
+    return bary::std_property_element_size(bary::StdProperty(p));
+  }, "property"_a);
+  m.def("bary_validate", &validate, "data"_a);
+  m.def("bary_property_table", &property_table, "data"_a);
+  m.def("bary_serialize", &serialize, "properties"_a);
+}

@@ -1,0 +1,96 @@
+// microbake/bird_curve.h - the micromesh grid: u-major and bird-curve orders.
+//
+// A base triangle with corners W, U, V (its vertices 0, 1, 2) is split 4^L times. At level
+// L there are N = 2^L segments per edge; a micro-vertex has integer coordinates (u, v) with
+// u, v >= 0, u + v <= N and w = N - u - v. See ../shared/spec/bird-curve.md (normative).
+//
+// Every single query below is constant time: a fixed number of bit operations that does not
+// depend on the level (the bulk functions are loops over them). Levels are 0..15, the range
+// the .bary container allows; functions do not check their arguments beyond what is stated
+// (callers validate at the boundary), and none of them allocates or touches global state.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace microbake {
+
+inline constexpr uint32_t kMaxBaryLevel = 15;
+
+// (N + 1)(N + 2) / 2 micro-vertices at level L: 3, 6, 15, 45, 153, 561, ...
+constexpr uint32_t vertex_count(uint32_t level) {
+  const uint32_t n = 1u << level;
+  return (n + 1) * (n + 2) / 2;
+}
+// 4^L micro-triangles at level L.
+constexpr uint32_t triangle_count(uint32_t level) { return 1u << (2 * level); }
+
+struct MicroVertex {
+  uint32_t u;
+  uint32_t v;
+};
+
+// The three corners (w, u, v) of a micro-triangle in the relabelled order of the bird curve
+// (for u-major: W, U, V of the grid triangle as listed in bird-curve.md), and whether its
+// winding is flipped against the base triangle.
+struct MicroTriangle {
+  MicroVertex w;
+  MicroVertex u;
+  MicroVertex v;
+  uint32_t flipped;
+};
+
+// A grid cell: the lower triangle (u,v),(u+1,v),(u,v+1) or, with upper = 1, the upper one
+// (u+1,v+1),(u,v+1),(u+1,v). Valid cells: u + v <= N - 1 (lower), u + v <= N - 2 (upper).
+struct GridCell {
+  uint32_t u;
+  uint32_t v;
+  uint32_t upper;
+};
+
+// ---- u-major layout (ValueLayout 1) ------------------------------------------------------
+uint32_t umajor_vertex_index(uint32_t u, uint32_t v, uint32_t level);
+MicroVertex umajor_vertex(uint32_t index, uint32_t level);
+uint32_t umajor_triangle_index(GridCell cell, uint32_t level);
+GridCell umajor_triangle_cell(uint32_t index, uint32_t level);
+MicroTriangle umajor_triangle(uint32_t index, uint32_t level);
+
+// ---- bird curve (ValueLayout 2) ----------------------------------------------------------
+// Micro-vertex bird index <-> coordinates. Level-major: the first vertex_count(l) indices of
+// a level-L array are the whole level-l array.
+uint32_t bird_vertex_index(uint32_t u, uint32_t v, uint32_t level);
+MicroVertex bird_vertex(uint32_t index, uint32_t level);
+
+// Micro-triangle bird index <-> grid cell and corners.
+uint32_t bird_triangle_index(GridCell cell, uint32_t level);
+GridCell bird_triangle_cell(uint32_t index, uint32_t level);
+MicroTriangle bird_triangle(uint32_t index, uint32_t level);
+
+// The micro-triangle (bird index) that contains barycentric point (u, v) of the base
+// triangle (u weights U, v weights V). Points outside are clamped onto the triangle; points
+// on a shared edge go to the cell with the larger lattice coordinates (floor rule).
+// NaN maps to triangle 0.
+uint32_t bird_triangle_at(float u, float v, uint32_t level);
+
+// ---- vertex level and type (used by the DispC1 codec) ------------------------------------
+// Level of a micro-vertex: 0 for the corners, else L - trailing_zeros(u | v | w).
+uint32_t vertex_level(uint32_t u, uint32_t v, uint32_t level);
+
+enum class VertexType : uint32_t { Interior = 0, Edge0 = 1, Edge1 = 2, Edge2 = 3, Corner = 4 };
+// Type in the frame of the (sub)triangle whose level is `level`: w = 0 -> Edge1, else u = 0
+// -> Edge2, else v = 0 -> Edge0, else Interior; the three corners -> Corner.
+VertexType vertex_type(uint32_t u, uint32_t v, uint32_t level);
+
+// ---- bulk versions ------------------------------------------------------------------------
+// Each fills a whole level. Buffers are caller-owned and must hold the stated element count.
+// out_bird[i] = bird index of the u-major vertex i; vertex_count(level) entries.
+void fill_umajor_to_bird_vertices(uint32_t level, uint32_t* out_bird);
+// out_uv[2i], out_uv[2i+1] = (u, v) of bird vertex i; 2 * vertex_count(level) entries.
+void fill_bird_vertices(uint32_t level, uint32_t* out_uv);
+// out[7k .. 7k+6] = wu, wv, uu, uv, vu, vv, flipped of bird micro-triangle k;
+// 7 * triangle_count(level) entries.
+void fill_bird_triangles(uint32_t level, uint32_t* out);
+// The same for u-major micro-triangles.
+void fill_umajor_triangles(uint32_t level, uint32_t* out);
+
+}  // namespace microbake

@@ -242,6 +242,22 @@ NB_MODULE(_native, m) {
     return owned_array(std::move(out), {n, 7});
   }, "level"_a);
 
+  m.def("block_splits", [](uint32_t base_level, uint32_t block_level) {
+    check_level(base_level, 12);
+    check_level(block_level);
+    const uint32_t depth = base_level > block_level ? base_level - block_level : 0;
+    const size_t count = mb::triangle_count(depth);
+    std::vector<uint32_t> out(9 * count);
+    for (uint32_t k = 0; k < count; ++k) {
+      const auto b = mb::block_split(k, base_level, block_level);
+      uint32_t* o = out.data() + 9 * size_t(k);
+      o[0] = b.corners.w.u, o[1] = b.corners.w.v, o[2] = b.corners.u.u, o[3] = b.corners.u.v;
+      o[4] = b.corners.v.u, o[5] = b.corners.v.v, o[6] = b.corners.flipped, o[7] = b.sign_bits;
+      o[8] = b.base_edge_indices;
+    }
+    return owned_array(std::move(out), {count, 9});
+  }, "base_level"_a, "block_level"_a);
+
   // ---- .bary ----
   nb::list names, ids, order;
   for (uint32_t i = 0; i < bary::kStdPropertyCount; ++i) {

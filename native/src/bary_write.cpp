@@ -10,22 +10,15 @@ constexpr uint64_t kMaxFile = uint64_t(1) << 63;
 
 uint64_t pad_to(uint64_t x, uint64_t a) { return (a - x % a) % a; }
 
-// Canonical position of a property: standard ones by kCanonicalOrder, unknown ones after
-// them in input order.
-uint64_t rank(const PropertyInput& p, size_t index) {
-  const int32_t s = find_std_property(p.id);
-  if (s >= 0)
-    for (uint32_t i = 0; i < kStdPropertyCount; ++i)
-      if (int32_t(kCanonicalOrder[i]) == s) return i;
-  return kStdPropertyCount + index;
-}
-
-// The property at canonical position `slot`, or -1: a linear scan keeps the writer free of
-// allocations (property counts are tiny).
-int64_t at_slot(const PropertyInput* props, size_t count, uint64_t slot) {
+// Calls fn(property) in canonical order: the standard properties by kCanonicalOrder, then
+// the unknown ones in input order. O(19 n), no allocation.
+template <class Fn>
+void for_each_in_order(const PropertyInput* props, size_t count, Fn&& fn) {
+  for (const StdProperty sp : kCanonicalOrder)
+    for (size_t i = 0; i < count; ++i)
+      if (find_std_property(props[i].id) == int32_t(sp)) fn(props[i]);
   for (size_t i = 0; i < count; ++i)
-    if (rank(props[i], i) == slot) return int64_t(i);
-  return -1;
+    if (find_std_property(props[i].id) < 0) fn(props[i]);
 }
 
 WriteStatus check(const PropertyInput* props, size_t count) {
@@ -51,13 +44,15 @@ uint64_t property_length(const PropertyInput& p) {
 uint64_t serialized_size(const PropertyInput* props, size_t count, WriteStatus* status) {
   WriteStatus st = check(props, count);
   uint64_t end = sizeof(Header) + uint64_t(count) * sizeof(PropertyInfo);
-  for (size_t i = 0; st == WriteStatus::Ok && i < count; ++i) {
-    if (props[i].payload_size > kMaxFile || end > kMaxFile - property_length(props[i]) - 4) {
-      st = WriteStatus::TooLarge;
-      break;
-    }
-    end = (end + 3) / 4 * 4 + property_length(props[i]);
-  }
+  if (st == WriteStatus::Ok)
+    for_each_in_order(props, count, [&](const PropertyInput& p) {
+      if (st != WriteStatus::Ok) return;
+      if (p.payload_size > kMaxFile || end > kMaxFile - property_length(p) - 4) {
+        st = WriteStatus::TooLarge;
+        return;
+      }
+      end = (end + 3) / 4 * 4 + property_length(p);
+    });
   if (status) *status = st;
   return st == WriteStatus::Ok ? end : 0;
 }
@@ -80,10 +75,7 @@ WriteStatus serialize(const PropertyInput* props, size_t count, uint8_t* out, ui
 
   uint64_t running = sizeof(Header) + h.property_info_length;
   uint64_t entry = 0;
-  for (uint64_t slot = 0; entry < count; ++slot) {
-    const int64_t i = at_slot(props, count, slot);
-    if (i < 0) continue;
-    const PropertyInput& p = props[i];
+  for_each_in_order(props, count, [&](const PropertyInput& p) {
     running = (running + 3) / 4 * 4;
     PropertyInfo pi{};
     pi.id = p.id;
@@ -95,7 +87,7 @@ WriteStatus serialize(const PropertyInput* props, size_t count, uint8_t* out, ui
     if (p.payload_size) std::memcpy(out + payload_at, p.payload, p.payload_size);
     running += pi.byte_length;
     ++entry;
-  }
+  });
   return WriteStatus::Ok;
 }
 

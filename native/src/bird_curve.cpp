@@ -14,6 +14,7 @@
 
 #include <bit>
 #include <cmath>
+#include <initializer_list>
 
 namespace microbake {
 namespace {
@@ -268,6 +269,28 @@ VertexType vertex_type(uint32_t u, uint32_t v, uint32_t level) {
   if (u == 0) return VertexType::Edge2;
   if (v == 0) return VertexType::Edge0;
   return VertexType::Interior;
+}
+
+BlockSplit block_split(uint32_t k, uint32_t base_level, uint32_t block_level) {
+  const uint32_t depth = base_level > block_level ? base_level - block_level : 0;
+  const uint32_t scale = block_level;
+  const uint32_t n = 1u << (depth + block_level);
+  MicroTriangle t = bird_triangle(k, depth);
+  for (MicroVertex* p : {&t.w, &t.u, &t.v}) p->u <<= scale, p->v <<= scale;
+  BlockSplit b{};
+  b.corners = t;
+  b.sign_bits = uint32_t(t.u.u > t.w.u) | (uint32_t(t.v.v > t.w.v) << 1);
+  // Which base edge (v = 0, w = 0, u = 0) holds both ends of each block edge.
+  const MicroVertex ends[3][2] = {{t.w, t.u}, {t.u, t.v}, {t.v, t.w}};
+  for (uint32_t e = 0; e < 3; ++e) {
+    const MicroVertex a = ends[e][0], c = ends[e][1];
+    uint32_t base = 3;
+    if (a.v == 0 && c.v == 0) base = 0;
+    else if (a.u + a.v == n && c.u + c.v == n) base = 1;
+    else if (a.u == 0 && c.u == 0) base = 2;
+    b.base_edge_indices |= base << (2 * e);
+  }
+  return b;
 }
 
 void fill_umajor_to_bird_vertices(uint32_t level, uint32_t* out_bird) {

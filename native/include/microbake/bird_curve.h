@@ -81,6 +81,18 @@ enum class VertexType : uint32_t { Interior = 0, Edge0 = 1, Edge1 = 2, Edge2 = 3
 // -> Edge2, else v = 0 -> Edge0, else Interior; the three corners -> Corner.
 VertexType vertex_type(uint32_t u, uint32_t v, uint32_t level);
 
+// ---- block splits ----------------------------------------------------------------------
+// A base triangle of level L coded in blocks of level F < L is split L - F times with the
+// bird rule: block k is bird micro-triangle k at level L - F, its corners scaled by 2^F.
+struct BlockSplit {
+  MicroTriangle corners;       // in level max(L, F) coordinates
+  uint32_t sign_bits;          // bit 0: (U - W).u > 0, bit 1: (V - W).v > 0
+  uint32_t base_edge_indices;  // 2 bits per block edge (W-U, U-V, V-W): base edge 0..2, or 3 if interior
+};
+// Block k (0 <= k < 4^(base_level - block_level)); for base_level <= block_level the single
+// block is the whole triangle, in block-level coordinates.
+BlockSplit block_split(uint32_t k, uint32_t base_level, uint32_t block_level);
+
 // ---- bulk versions ------------------------------------------------------------------------
 // Each fills a whole level. Buffers are caller-owned and must hold the stated element count.
 // out_bird[i] = bird index of the u-major vertex i; vertex_count(level) entries.

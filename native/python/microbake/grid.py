@@ -23,6 +23,7 @@ __all__ = [
     "MAX_LEVEL",
     "VertexType",
     "bird_triangle",
+    "block_splits",
     "bird_triangle_at",
     "bird_triangle_cell",
     "bird_triangle_index",
@@ -142,3 +143,14 @@ def bird_triangles_table(level: int) -> npt.NDArray[np.uint32]:
 def umajor_triangles_table(level: int) -> npt.NDArray[np.uint32]:
     """``(4**level, 7)`` array of u-major triangles (levels 0..12)."""
     return _native.umajor_triangles(level)
+
+
+def block_splits(base_level: int, block_level: int) -> npt.NDArray[np.uint32]:
+    """How a level-``base_level`` triangle splits into blocks of level ``block_level`` (DispC1).
+
+    One row per block, in block order: ``wu, wv, uu, uv, vu, vv, flipped, sign_bits,
+    base_edge_indices`` (the block's corners; ``sign_bits`` bit 0 = U - W
+    points to +u, bit 1 = V - W points to +v; ``base_edge_indices`` holds 2 bits per block
+    edge W-U, U-V, V-W: the base edge it lies on, or 3). Coordinates are at level
+    ``max(base_level, block_level)``."""
+    return _native.block_splits(base_level, block_level)

@@ -13,7 +13,7 @@ WERROR := $(if $(CI),ON,OFF)
 BUILD_PACKAGES := cmake g++ make ninja-build
 TEST_PACKAGES := clang-14 libclang-rt-14-dev
 
-.PHONY: run test lint format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps
+.PHONY: run test lint lint-types format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps
 
 run: python-deps
 	@if [ -d $(SHARED)/vectors/bary/valid ]; then \
@@ -25,15 +25,22 @@ test: python-deps system-test-deps lint
 	MICROBAKE_WERROR=$(WERROR) $(BIN)/python -m pytest
 
 lint: python-deps
-	$(BIN)/ruff check api native/python tests bench
-	$(BIN)/ruff format --check api native/python tests bench
-	$(BIN)/mypy
+	$(BIN)/ruff check api native/python tests
+	$(BIN)/ruff format --check api native/python tests
+	$(MAKE) -s lint-types
 	$(BIN)/clang-format --dry-run --Werror native/include/microbake/*.h native/src/*.cpp \
 	  native/binding/*.cpp native/tools/*.cpp native/fuzz/*.cpp
 
+# mypy on the package as installed: links that mirror the wheel.packages mapping.
+lint-types: python-deps
+	rm -rf build/typecheck && mkdir -p build/typecheck/microbake
+	ln -s $(CURDIR)/native/python/microbake/* build/typecheck/microbake/
+	ln -s $(CURDIR)/api build/typecheck/microbake/api
+	$(BIN)/mypy
+
 format: python-deps
-	$(BIN)/ruff format api native/python tests bench
-	$(BIN)/ruff check --fix api native/python tests bench
+	$(BIN)/ruff format api native/python tests
+	$(BIN)/ruff check --fix api native/python tests
 	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/binding/*.cpp \
 	  native/tools/*.cpp native/fuzz/*.cpp
 

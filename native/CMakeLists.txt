@@ -13,6 +13,7 @@ option(MICROBAKE_WERROR "Treat warnings as errors" OFF)
 option(MICROBAKE_SANITIZE "Build the native tools with ASan + UBSan" OFF)
 option(MICROBAKE_TOOLS "Build the native tools (bary_check, bary_mutate)" OFF)
 option(MICROBAKE_FUZZ "Build the libFuzzer target (needs clang)" OFF)
+option(MICROBAKE_BENCH "Build the native benchmarks in ../bench/native" OFF)
 
 set(MICROBAKE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align)
 if(MICROBAKE_WERROR)
@@ -34,6 +35,10 @@ if(MICROBAKE_SANITIZE OR MICROBAKE_FUZZ)
   target_compile_options(microbake_core PUBLIC ${MICROBAKE_SANITIZER_FLAGS} -g)
   target_link_options(microbake_core PUBLIC ${MICROBAKE_SANITIZER_FLAGS})
 endif()
+if(MICROBAKE_FUZZ)
+  # coverage instrumentation of the code under test, not only of the fuzz entry point
+  target_compile_options(microbake_core PRIVATE -fsanitize=fuzzer-no-link)
+endif()
 
 if(MICROBAKE_TOOLS)
   # bary_check: validates files and prints the problems (the vector tests run it under the
@@ -51,6 +56,12 @@ if(MICROBAKE_FUZZ)
   target_compile_options(bary_fuzz PRIVATE -fsanitize=fuzzer ${MICROBAKE_WARNINGS})
   target_link_options(bary_fuzz PRIVATE -fsanitize=fuzzer)
   target_link_libraries(bary_fuzz PRIVATE microbake_core)
+endif()
+
+if(MICROBAKE_BENCH)
+  add_executable(bench_grid ${CMAKE_CURRENT_SOURCE_DIR}/../bench/native/bench_grid.cpp)
+  target_link_libraries(bench_grid PRIVATE microbake_core)
+  target_compile_options(bench_grid PRIVATE ${MICROBAKE_WARNINGS})
 endif()
 
 if(MICROBAKE_PYTHON)

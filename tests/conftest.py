@@ -34,13 +34,23 @@ def vectors(shared: Path) -> Path:
 
 
 def _werror() -> str:
-    return "ON" if os.environ.get("MICROBAKE_WERROR", os.environ.get("CI", "")) in ("ON", "1", "true") else "OFF"
+    return (
+        "ON" if os.environ.get("MICROBAKE_WERROR", os.environ.get("CI", "")) in ("ON", "1", "true") else "OFF"
+    )
 
 
 def _cmake_build(build_dir: Path, *defines: str, env: dict[str, str] | None = None) -> None:
     """Configures (once) and builds a native tree; fails the test with the compiler output."""
-    cmd = ["cmake", "-S", str(ROOT / "native"), "-B", str(build_dir), "-DMICROBAKE_PYTHON=OFF",
-           f"-DMICROBAKE_WERROR={_werror()}", *defines]
+    cmd = [
+        "cmake",
+        "-S",
+        str(ROOT / "native"),
+        "-B",
+        str(build_dir),
+        "-DMICROBAKE_PYTHON=OFF",
+        f"-DMICROBAKE_WERROR={_werror()}",
+        *defines,
+    ]
     if shutil.which("ninja"):
         cmd += ["-G", "Ninja"] if not (build_dir / "CMakeCache.txt").exists() else []
     for step in (cmd, ["cmake", "--build", str(build_dir), "--parallel", "2"]):
@@ -62,9 +72,13 @@ def fuzzer() -> Path:
     """build/fuzz/bary_fuzz: the libFuzzer target (clang-14 from Debian; make test installs it)."""
     clang = shutil.which("clang++-14") or shutil.which("clang++")
     if clang is None:
-        pytest.fail("clang++-14 is not installed: run `make test` (it installs clang-14) or apt-get install "
-                    "clang-14 libclang-rt-14-dev", pytrace=False)
+        pytest.fail(
+            "clang++-14 is not installed: run `make test` (it installs clang-14) or apt-get install "
+            "clang-14 libclang-rt-14-dev",
+            pytrace=False,
+        )
     build = ROOT / "build" / "fuzz"
-    _cmake_build(build, "-DCMAKE_BUILD_TYPE=RelWithDebInfo", "-DMICROBAKE_FUZZ=ON",
-                 f"-DCMAKE_CXX_COMPILER={clang}")
+    _cmake_build(
+        build, "-DCMAKE_BUILD_TYPE=RelWithDebInfo", "-DMICROBAKE_FUZZ=ON", f"-DCMAKE_CXX_COMPILER={clang}"
+    )
     return build / "bary_fuzz"

@@ -31,15 +31,24 @@ def _read(path: Path) -> bytes | str:
 
 
 def _where(p: bary.Problem) -> str:
-    parts = [x for x in (p.property, f"group {p.group}" if p.group is not None else None,
-                         f"triangle {p.triangle}" if p.triangle is not None else None) if x]
+    parts = [
+        x
+        for x in (
+            p.property,
+            f"group {p.group}" if p.group is not None else None,
+            f"triangle {p.triangle}" if p.triangle is not None else None,
+        )
+        if x
+    ]
     return f" [{', '.join(parts)}]" if parts else ""
 
 
 @bary_app.command("validate")
 def validate_cmd(
     files: Annotated[list[Path], typer.Argument(help="The .bary files to check.", show_default=False)],
-    strict: Annotated[bool, typer.Option("--strict", help="Fail on Microbake's stricter checks too.")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Fail on Microbake's stricter checks too.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
 ) -> None:
     """Check files against NVIDIA's loader/validator rules and Microbake's stricter checks.
@@ -103,8 +112,10 @@ def info_cmd(
         typer.echo(f"  {p['name'] or 'unknown ' + p['id']:<34} {p['bytes']:>10} B{extra}")
     if "values" in s:
         v = s["values"]
-        typer.echo(f"values: {v['format']}, {v['layout']}, {v['frequency']}, {v['count']} x {v['byte_size']} B "
-                   f"(aligned {v['byte_alignment']})")
+        typer.echo(
+            f"values: {v['format']}, {v['layout']}, {v['frequency']}, {v['count']} x {v['byte_size']} B "
+            f"(aligned {v['byte_alignment']})"
+        )
     typer.echo(f"groups: {len(s['groups'])}, triangles: {s['triangles']}")
     for h in s["histogram"]:
         typer.echo(f"  level {h['subdiv_level']:>2} {h['block_format_name']:<16} {h['count']:>8} triangles")

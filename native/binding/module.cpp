@@ -25,8 +25,8 @@ using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
 void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
   if (level > max_level)
-    throw nb::value_error(("subdivision level " + std::to_string(level) + " is above " + std::to_string(max_level))
-                              .c_str());
+    throw nb::value_error(
+        ("subdivision level " + std::to_string(level) + " is above " + std::to_string(max_level)).c_str());
 }
 
 void check_vertex(uint32_t u, uint32_t v, uint32_t level) {
@@ -57,7 +57,9 @@ nb::tuple triangle_tuple(const mb::MicroTriangle& t) {
   return nb::make_tuple(t.w.u, t.w.v, t.u.u, t.u.v, t.v.u, t.v.v, t.flipped);
 }
 
-Uuid4 uuid_tuple(const bary::Uuid& u) { return {u.words[0], u.words[1], u.words[2], u.words[3]}; }
+Uuid4 uuid_tuple(const bary::Uuid& u) {
+  return {u.words[0], u.words[1], u.words[2], u.words[3]};
+}
 
 nb::tuple span_tuple(const bary::PropertySpan& s) {
   return nb::make_tuple(s.table_index, s.offset, s.length, s.payload_offset, s.payload_length, s.payload_alignment);
@@ -126,14 +128,10 @@ nb::bytes serialize(const std::vector<std::tuple<Uuid4, Bytes, uint32_t, Bytes>>
   bary::WriteStatus st;
   const uint64_t size = bary::serialized_size(in.data(), in.size(), &st);
   switch (st) {
-    case bary::WriteStatus::Ok:
-      break;
-    case bary::WriteStatus::DuplicateStandard:
-      throw nb::value_error("a standard .bary property is given twice");
-    case bary::WriteStatus::BadAlignment:
-      throw nb::value_error("payload alignment must be a power of two");
-    default:
-      throw nb::value_error("the .bary file would be too large");
+    case bary::WriteStatus::Ok: break;
+    case bary::WriteStatus::DuplicateStandard: throw nb::value_error("a standard .bary property is given twice");
+    case bary::WriteStatus::BadAlignment: throw nb::value_error("payload alignment must be a power of two");
+    default: throw nb::value_error("the .bary file would be too large");
   }
   std::string out(size, '\0');
   uint64_t written = 0;
@@ -149,114 +147,180 @@ NB_MODULE(_native, m) {
   m.attr("MAX_BARY_LEVEL") = mb::kMaxBaryLevel;
 
   // ---- bird curve ----
-  m.def("vertex_count", [](uint32_t level) { check_level(level); return mb::vertex_count(level); }, "level"_a);
-  m.def("triangle_count", [](uint32_t level) { check_level(level); return mb::triangle_count(level); }, "level"_a);
-  m.def("umajor_vertex_index", [](uint32_t u, uint32_t v, uint32_t level) {
-    check_vertex(u, v, level);
-    return mb::umajor_vertex_index(u, v, level);
-  }, "u"_a, "v"_a, "level"_a);
-  m.def("umajor_vertex", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::vertex_count(level), "vertex");
-    const auto p = mb::umajor_vertex(index, level);
-    return std::make_tuple(p.u, p.v);
-  }, "index"_a, "level"_a);
-  m.def("bird_vertex_index", [](uint32_t u, uint32_t v, uint32_t level) {
-    check_vertex(u, v, level);
-    return mb::bird_vertex_index(u, v, level);
-  }, "u"_a, "v"_a, "level"_a);
-  m.def("bird_vertex", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::vertex_count(level), "vertex");
-    const auto p = mb::bird_vertex(index, level);
-    return std::make_tuple(p.u, p.v);
-  }, "index"_a, "level"_a);
-  m.def("umajor_triangle_index", [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
-    check_cell(u, v, upper, level);
-    return mb::umajor_triangle_index({u, v, upper}, level);
-  }, "u"_a, "v"_a, "upper"_a, "level"_a);
-  m.def("umajor_triangle_cell", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::triangle_count(level), "triangle");
-    const auto c = mb::umajor_triangle_cell(index, level);
-    return std::make_tuple(c.u, c.v, c.upper);
-  }, "index"_a, "level"_a);
-  m.def("umajor_triangle", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::triangle_count(level), "triangle");
-    return triangle_tuple(mb::umajor_triangle(index, level));
-  }, "index"_a, "level"_a);
-  m.def("bird_triangle_index", [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
-    check_cell(u, v, upper, level);
-    return mb::bird_triangle_index({u, v, upper}, level);
-  }, "u"_a, "v"_a, "upper"_a, "level"_a);
-  m.def("bird_triangle_cell", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::triangle_count(level), "triangle");
-    const auto c = mb::bird_triangle_cell(index, level);
-    return std::make_tuple(c.u, c.v, c.upper);
-  }, "index"_a, "level"_a);
-  m.def("bird_triangle", [](uint32_t index, uint32_t level) {
-    check_level(level);
-    check_index(index, mb::triangle_count(level), "triangle");
-    return triangle_tuple(mb::bird_triangle(index, level));
-  }, "index"_a, "level"_a);
-  m.def("bird_triangle_at", [](float u, float v, uint32_t level) {
-    check_level(level);
-    return mb::bird_triangle_at(u, v, level);
-  }, "u"_a, "v"_a, "level"_a);
-  m.def("vertex_level", [](uint32_t u, uint32_t v, uint32_t level) {
-    check_vertex(u, v, level);
-    return mb::vertex_level(u, v, level);
-  }, "u"_a, "v"_a, "level"_a);
-  m.def("vertex_type", [](uint32_t u, uint32_t v, uint32_t level) {
-    check_vertex(u, v, level);
-    return uint32_t(mb::vertex_type(u, v, level));
-  }, "u"_a, "v"_a, "level"_a);
-  m.def("umajor_to_bird_vertices", [](uint32_t level) {
-    check_level(level, 12);
-    std::vector<uint32_t> out(mb::vertex_count(level));
-    mb::fill_umajor_to_bird_vertices(level, out.data());
-    const size_t n = out.size();
-    return owned_array(std::move(out), {n});
-  }, "level"_a);
-  m.def("bird_vertices", [](uint32_t level) {
-    check_level(level, 12);
-    std::vector<uint32_t> out(2 * size_t(mb::vertex_count(level)));
-    mb::fill_bird_vertices(level, out.data());
-    const size_t n = out.size() / 2;
-    return owned_array(std::move(out), {n, 2});
-  }, "level"_a);
-  m.def("bird_triangles", [](uint32_t level) {
-    check_level(level, 12);
-    std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
-    mb::fill_bird_triangles(level, out.data());
-    const size_t n = out.size() / 7;
-    return owned_array(std::move(out), {n, 7});
-  }, "level"_a);
-  m.def("umajor_triangles", [](uint32_t level) {
-    check_level(level, 12);
-    std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
-    mb::fill_umajor_triangles(level, out.data());
-    const size_t n = out.size() / 7;
-    return owned_array(std::move(out), {n, 7});
-  }, "level"_a);
+  m.def(
+      "vertex_count",
+      [](uint32_t level) {
+        check_level(level);
+        return mb::vertex_count(level);
+      },
+      "level"_a);
+  m.def(
+      "triangle_count",
+      [](uint32_t level) {
+        check_level(level);
+        return mb::triangle_count(level);
+      },
+      "level"_a);
+  m.def(
+      "umajor_vertex_index",
+      [](uint32_t u, uint32_t v, uint32_t level) {
+        check_vertex(u, v, level);
+        return mb::umajor_vertex_index(u, v, level);
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
+      "umajor_vertex",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::vertex_count(level), "vertex");
+        const auto p = mb::umajor_vertex(index, level);
+        return std::make_tuple(p.u, p.v);
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "bird_vertex_index",
+      [](uint32_t u, uint32_t v, uint32_t level) {
+        check_vertex(u, v, level);
+        return mb::bird_vertex_index(u, v, level);
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
+      "bird_vertex",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::vertex_count(level), "vertex");
+        const auto p = mb::bird_vertex(index, level);
+        return std::make_tuple(p.u, p.v);
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "umajor_triangle_index",
+      [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
+        check_cell(u, v, upper, level);
+        return mb::umajor_triangle_index({u, v, upper}, level);
+      },
+      "u"_a, "v"_a, "upper"_a, "level"_a);
+  m.def(
+      "umajor_triangle_cell",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::triangle_count(level), "triangle");
+        const auto c = mb::umajor_triangle_cell(index, level);
+        return std::make_tuple(c.u, c.v, c.upper);
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "umajor_triangle",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::triangle_count(level), "triangle");
+        return triangle_tuple(mb::umajor_triangle(index, level));
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "bird_triangle_index",
+      [](uint32_t u, uint32_t v, uint32_t upper, uint32_t level) {
+        check_cell(u, v, upper, level);
+        return mb::bird_triangle_index({u, v, upper}, level);
+      },
+      "u"_a, "v"_a, "upper"_a, "level"_a);
+  m.def(
+      "bird_triangle_cell",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::triangle_count(level), "triangle");
+        const auto c = mb::bird_triangle_cell(index, level);
+        return std::make_tuple(c.u, c.v, c.upper);
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "bird_triangle",
+      [](uint32_t index, uint32_t level) {
+        check_level(level);
+        check_index(index, mb::triangle_count(level), "triangle");
+        return triangle_tuple(mb::bird_triangle(index, level));
+      },
+      "index"_a, "level"_a);
+  m.def(
+      "bird_triangle_at",
+      [](float u, float v, uint32_t level) {
+        check_level(level);
+        return mb::bird_triangle_at(u, v, level);
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
+      "vertex_level",
+      [](uint32_t u, uint32_t v, uint32_t level) {
+        check_vertex(u, v, level);
+        return mb::vertex_level(u, v, level);
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
+      "vertex_type",
+      [](uint32_t u, uint32_t v, uint32_t level) {
+        check_vertex(u, v, level);
+        return uint32_t(mb::vertex_type(u, v, level));
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
+      "umajor_to_bird_vertices",
+      [](uint32_t level) {
+        check_level(level, 12);
+        std::vector<uint32_t> out(mb::vertex_count(level));
+        mb::fill_umajor_to_bird_vertices(level, out.data());
+        const size_t n = out.size();
+        return owned_array(std::move(out), {n});
+      },
+      "level"_a);
+  m.def(
+      "bird_vertices",
+      [](uint32_t level) {
+        check_level(level, 12);
+        std::vector<uint32_t> out(2 * size_t(mb::vertex_count(level)));
+        mb::fill_bird_vertices(level, out.data());
+        const size_t n = out.size() / 2;
+        return owned_array(std::move(out), {n, 2});
+      },
+      "level"_a);
+  m.def(
+      "bird_triangles",
+      [](uint32_t level) {
+        check_level(level, 12);
+        std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
+        mb::fill_bird_triangles(level, out.data());
+        const size_t n = out.size() / 7;
+        return owned_array(std::move(out), {n, 7});
+      },
+      "level"_a);
+  m.def(
+      "umajor_triangles",
+      [](uint32_t level) {
+        check_level(level, 12);
+        std::vector<uint32_t> out(7 * size_t(mb::triangle_count(level)));
+        mb::fill_umajor_triangles(level, out.data());
+        const size_t n = out.size() / 7;
+        return owned_array(std::move(out), {n, 7});
+      },
+      "level"_a);
 
-  m.def("block_splits", [](uint32_t base_level, uint32_t block_level) {
-    check_level(base_level, 12);
-    check_level(block_level);
-    const uint32_t depth = base_level > block_level ? base_level - block_level : 0;
-    const size_t count = mb::triangle_count(depth);
-    std::vector<uint32_t> out(9 * count);
-    for (uint32_t k = 0; k < count; ++k) {
-      const auto b = mb::block_split(k, base_level, block_level);
-      uint32_t* o = out.data() + 9 * size_t(k);
-      o[0] = b.corners.w.u, o[1] = b.corners.w.v, o[2] = b.corners.u.u, o[3] = b.corners.u.v;
-      o[4] = b.corners.v.u, o[5] = b.corners.v.v, o[6] = b.corners.flipped, o[7] = b.sign_bits;
-      o[8] = b.base_edge_indices;
-    }
-    return owned_array(std::move(out), {count, 9});
-  }, "base_level"_a, "block_level"_a);
+  m.def(
+      "block_splits",
+      [](uint32_t base_level, uint32_t block_level) {
+        check_level(base_level, 12);
+        check_level(block_level);
+        const uint32_t depth = base_level > block_level ? base_level - block_level : 0;
+        const size_t count = mb::triangle_count(depth);
+        std::vector<uint32_t> out(9 * count);
+        for (uint32_t k = 0; k < count; ++k) {
+          const auto b = mb::block_split(k, base_level, block_level);
+          uint32_t* o = out.data() + 9 * size_t(k);
+          o[0] = b.corners.w.u, o[1] = b.corners.w.v, o[2] = b.corners.u.u, o[3] = b.corners.u.v;
+          o[4] = b.corners.v.u, o[5] = b.corners.v.v, o[6] = b.corners.flipped, o[7] = b.sign_bits;
+          o[8] = b.base_edge_indices;
+        }
+        return owned_array(std::move(out), {count, 9});
+      },
+      "base_level"_a, "block_level"_a);
 
   // ---- .bary ----
   nb::list names, ids, order;
@@ -268,14 +332,20 @@ NB_MODULE(_native, m) {
   m.attr("STD_PROPERTY_NAMES") = nb::tuple(names);
   m.attr("STD_PROPERTY_IDS") = nb::tuple(ids);
   m.attr("CANONICAL_ORDER") = nb::tuple(order);
-  m.def("std_property_info_size", [](uint32_t p) {
-    check_index(p, bary::kStdPropertyCount, "property");
-    return bary::std_property_info_size(bary::StdProperty(p));
-  }, "property"_a);
-  m.def("std_property_element_size", [](uint32_t p) {
-    check_index(p, bary::kStdPropertyCount, "property");
-    return bary::std_property_element_size(bary::StdProperty(p));
-  }, "property"_a);
+  m.def(
+      "std_property_info_size",
+      [](uint32_t p) {
+        check_index(p, bary::kStdPropertyCount, "property");
+        return bary::std_property_info_size(bary::StdProperty(p));
+      },
+      "property"_a);
+  m.def(
+      "std_property_element_size",
+      [](uint32_t p) {
+        check_index(p, bary::kStdPropertyCount, "property");
+        return bary::std_property_element_size(bary::StdProperty(p));
+      },
+      "property"_a);
   m.def("bary_validate", &validate, "data"_a);
   m.def("bary_property_table", &property_table, "data"_a);
   m.def("bary_serialize", &serialize, "properties"_a);

@@ -25,17 +25,33 @@ struct Rng {
 };
 
 void mutate(std::vector<uint8_t>& b, Rng& r) {
-  static const uint64_t kBoundary[] = {0, 1, 2, 3, 4, 7, 8, 15, 16, 40, 63, 64, 127, 128, 255, 2047, 2048,
-                                       0xFFFF, 0x7FFFFFFF, 0xFFFFFFFF, 0xFFFFFFFFFFFFFFFFull, 0x8000000000000000ull};
+  static const uint64_t kBoundary[] = {0,
+                                       1,
+                                       2,
+                                       3,
+                                       4,
+                                       7,
+                                       8,
+                                       15,
+                                       16,
+                                       40,
+                                       63,
+                                       64,
+                                       127,
+                                       128,
+                                       255,
+                                       2047,
+                                       2048,
+                                       0xFFFF,
+                                       0x7FFFFFFF,
+                                       0xFFFFFFFF,
+                                       0xFFFFFFFFFFFFFFFFull,
+                                       0x8000000000000000ull};
   const int steps = 1 + int(r.below(4));
   for (int k = 0; k < steps && !b.empty(); ++k) {
     switch (r.below(6)) {
-      case 0:
-        b[r.below(b.size())] ^= uint8_t(1u << r.below(8));
-        break;
-      case 1:
-        b[r.below(b.size())] = uint8_t(r.next());
-        break;
+      case 0: b[r.below(b.size())] ^= uint8_t(1u << r.below(8)); break;
+      case 1: b[r.below(b.size())] = uint8_t(r.next()); break;
       case 2: {  // patch an aligned u32 with a boundary value or a small delta
         if (b.size() < 4) break;
         const size_t at = r.below(b.size() / 4) * 4;
@@ -52,9 +68,7 @@ void mutate(std::vector<uint8_t>& b, Rng& r) {
         std::memcpy(&b[at], &v, 8);
         break;
       }
-      case 4:
-        b.resize(r.below(b.size() + 1));
-        break;
+      case 4: b.resize(r.below(b.size() + 1)); break;
       default: {  // copy a run of bytes elsewhere
         const size_t n = 1 + r.below(8);
         if (b.size() <= n) break;

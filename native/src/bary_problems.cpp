@@ -75,100 +75,134 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       n = std::snprintf(out, capacity, "file has %" PRIu64 " bytes, a .bary header needs %" PRIu64, v, e);
       break;
     case ProblemCode::Magic:
-      n = std::snprintf(out, capacity, "not a .bary file: the first 16 bytes are not the magic AB 'BARY 00100' BB 0D 0A 1A 0A");
+      n = std::snprintf(out, capacity,
+                        "not a .bary file: the first 16 bytes are not the magic AB 'BARY 00100' BB 0D 0A 1A 0A");
       break;
     case ProblemCode::Version:
       n = std::snprintf(out, capacity, ".bary version %05" PRIu64 " is not supported (only 00100)", v);
       break;
     case ProblemCode::FileSize:
-      n = std::snprintf(out, capacity, "file is truncated: %" PRIu64 " bytes, header totalByteSize says %" PRIu64, v, e);
+      n = std::snprintf(out, capacity, "file is truncated: %" PRIu64 " bytes, header totalByteSize says %" PRIu64, v,
+                        e);
       break;
     case ProblemCode::PropertyTable:
-      n = std::snprintf(out, capacity, "property table is malformed: found %" PRIu64 ", expected %" PRIu64 " (offset 40, length a multiple of 64, inside the file)", v, e);
+      n = std::snprintf(out, capacity,
+                        "property table is malformed: found %" PRIu64 ", expected %" PRIu64
+                        " (offset 40, length a multiple of 64, inside the file)",
+                        v, e);
       break;
     case ProblemCode::PropertyOffset:
-      n = std::snprintf(out, capacity, "%s starts at byte %" PRIu64 ", expected %" PRIu64 " (properties are packed in table order, 4-byte aligned)", prop, v, e);
+      n = std::snprintf(out, capacity,
+                        "%s starts at byte %" PRIu64 ", expected %" PRIu64
+                        " (properties are packed in table order, 4-byte aligned)",
+                        prop, v, e);
       break;
     case ProblemCode::PropertyBounds:
-      n = std::snprintf(out, capacity, "%s at byte %" PRIu64 " extends past the end of the file (%" PRIu64 " bytes)", prop, v, e);
+      n = std::snprintf(out, capacity, "%s at byte %" PRIu64 " extends past the end of the file (%" PRIu64 " bytes)",
+                        prop, v, e);
       break;
     case ProblemCode::TotalSize:
       n = std::snprintf(out, capacity, "properties end at byte %" PRIu64 " but totalByteSize is %" PRIu64, v, e);
       break;
     case ProblemCode::Supercompression:
-      n = std::snprintf(out, capacity, "%s uses supercompression scheme %" PRIu64 "; only 0 (none) is allowed", prop, v);
+      n = std::snprintf(out, capacity, "%s uses supercompression scheme %" PRIu64 "; only 0 (none) is allowed", prop,
+                        v);
       break;
-    case ProblemCode::MissingProperty:
-      n = std::snprintf(out, capacity, "required property %s is missing", prop);
-      break;
+    case ProblemCode::MissingProperty: n = std::snprintf(out, capacity, "required property %s is missing", prop); break;
     case ProblemCode::DuplicateProperty:
-      n = std::snprintf(out, capacity, "%s appears again at table entry %" PRIu64 "; a standard property may appear once", prop, v);
+      n = std::snprintf(out, capacity,
+                        "%s appears again at table entry %" PRIu64 "; a standard property may appear once", prop, v);
       break;
     case ProblemCode::InfoSize:
-      n = std::snprintf(out, capacity, "%s has %" PRIu64 " bytes, its info struct and padding need %" PRIu64, prop, v, e);
+      n = std::snprintf(out, capacity, "%s has %" PRIu64 " bytes, its info struct and padding need %" PRIu64, prop, v,
+                        e);
       break;
     case ProblemCode::ValuesEmpty:
-      n = std::snprintf(out, capacity, "Values has valueCount %" PRIu64 " and valueByteSize %" PRIu64 "; both must be non-zero", v, e);
+      n = std::snprintf(out, capacity,
+                        "Values has valueCount %" PRIu64 " and valueByteSize %" PRIu64 "; both must be non-zero", v, e);
       break;
     case ProblemCode::ValueAlignment:
-      n = std::snprintf(out, capacity, "valueByteAlignment is %" PRIu64 "; it must be %s%" PRIu64, v, e == 128 ? "exactly " : "a power of two >= ", e);
+      n = std::snprintf(out, capacity, "valueByteAlignment is %" PRIu64 "; it must be %s%" PRIu64, v,
+                        e == 128 ? "exactly " : "a power of two >= ", e);
       break;
     case ProblemCode::ValuesSize:
-      n = std::snprintf(out, capacity, "Values payload has %" PRIu64 " bytes, valueCount x valueByteSize is %" PRIu64, v, e);
+      n = std::snprintf(out, capacity, "Values payload has %" PRIu64 " bytes, valueCount x valueByteSize is %" PRIu64,
+                        v, e);
       break;
     case ProblemCode::ArraySize:
       n = std::snprintf(out, capacity, "%s has %" PRIu64 " bytes, not a whole number of elements", prop, v);
       break;
     case ProblemCode::GroupRange:
-      n = std::snprintf(out, capacity, "group %lld: range ends or starts at %" PRIu64 ", limit %" PRIu64 " (groups must be ascending, non-overlapping and inside the arrays)", g, v, e);
+      n = std::snprintf(out, capacity,
+                        "group %lld: range ends or starts at %" PRIu64 ", limit %" PRIu64
+                        " (groups must be ascending, non-overlapping and inside the arrays)",
+                        g, v, e);
       break;
     case ProblemCode::BlockFormat:
-      n = std::snprintf(out, capacity, "triangle %lld: block format %" PRIu64 " is not valid for the value format (1..%" PRIu64 ")", t, v, e);
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: block format %" PRIu64 " is not valid for the value format (1..%" PRIu64 ")", t,
+                        v, e);
       break;
     case ProblemCode::TriangleOffsetAlignment:
-      n = std::snprintf(out, capacity, "triangle %lld: valuesOffset %" PRIu64 " is not a multiple of the %" PRIu64 "-byte block", t, v, e);
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: valuesOffset %" PRIu64 " is not a multiple of the %" PRIu64 "-byte block", t, v,
+                        e);
       break;
     case ProblemCode::TriangleRange:
-      n = std::snprintf(out, capacity, "triangle %lld: its values end at %" PRIu64 ", past the %" PRIu64 " values of group %lld", t, v, e, g);
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: its values end at %" PRIu64 ", past the %" PRIu64 " values of group %lld", t, v,
+                        e, g);
       break;
     case ProblemCode::TriangleOverlap:
-      n = std::snprintf(out, capacity, "triangle %lld: valuesOffset %" PRIu64 " overlaps the previous triangle (ends at %" PRIu64 ")", t, v, e);
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: valuesOffset %" PRIu64 " overlaps the previous triangle (ends at %" PRIu64 ")",
+                        t, v, e);
       break;
     case ProblemCode::SubdivLevel:
-      n = std::snprintf(out, capacity, "%s: subdivision level %" PRIu64 " is above %" PRIu64 "%s", t >= 0 ? "triangle" : "group", v, e, "");
+      n = std::snprintf(out, capacity, "%s: subdivision level %" PRIu64 " is above %" PRIu64 "%s",
+                        t >= 0 ? "triangle" : "group", v, e, "");
       break;
     case ProblemCode::MissingHistograms:
-      n = std::snprintf(out, capacity, "block-compressed values (format %" PRIu64 ") need HistogramEntries and GroupHistograms", v);
+      n = std::snprintf(out, capacity,
+                        "block-compressed values (format %" PRIu64 ") need HistogramEntries and GroupHistograms", v);
       break;
     case ProblemCode::HistogramGroups:
       n = std::snprintf(out, capacity, "GroupHistograms has %" PRIu64 " ranges for %" PRIu64 " groups", v, e);
       break;
     case ProblemCode::HistogramRange:
-      n = std::snprintf(out, capacity, "%s of group %lld ends at entry %" PRIu64 ", past the %" PRIu64 " entries", prop, g, v, e);
+      n = std::snprintf(out, capacity, "%s of group %lld ends at entry %" PRIu64 ", past the %" PRIu64 " entries", prop,
+                        g, v, e);
       break;
     case ProblemCode::MipsIncomplete:
       n = std::snprintf(out, capacity, "%" PRIu64 " of the 3 uncompressed-mip properties present; give all or none", v);
       break;
     case ProblemCode::MipsFormat:
-      n = std::snprintf(out, capacity, "uncompressed mips are only allowed with DispC1 values (format is %" PRIu64 ")", v);
+      n = std::snprintf(out, capacity, "uncompressed mips are only allowed with DispC1 values (format is %" PRIu64 ")",
+                        v);
       break;
     case ProblemCode::MeshPropertyFormat:
-      n = std::snprintf(out, capacity, "%s: element format %" PRIu64 " with size %" PRIu64 " (or its alignment) is not allowed", prop, v, e);
+      n = std::snprintf(out, capacity,
+                        "%s: element format %" PRIu64 " with size %" PRIu64 " (or its alignment) is not allowed", prop,
+                        v, e);
       break;
     case ProblemCode::PropertySize:
-      n = std::snprintf(out, capacity, "%s payload has %" PRIu64 " bytes, elementCount x elementByteSize is %" PRIu64, prop, v, e);
+      n = std::snprintf(out, capacity, "%s payload has %" PRIu64 " bytes, elementCount x elementByteSize is %" PRIu64,
+                        prop, v, e);
       break;
     case ProblemCode::MinMaxFormat:
       n = std::snprintf(out, capacity, "TriangleMinMaxs format is %" PRIu64 ", expected %" PRIu64, v, e);
       break;
     case ProblemCode::MinMaxCount:
-      n = std::snprintf(out, capacity, "TriangleMinMaxs has %" PRIu64 " elements, expected 2 per triangle = %" PRIu64, v, e);
+      n = std::snprintf(out, capacity, "TriangleMinMaxs has %" PRIu64 " elements, expected 2 per triangle = %" PRIu64,
+                        v, e);
       break;
     case ProblemCode::DisplacementFormat:
-      n = std::snprintf(out, capacity, "per-vertex values use format %" PRIu64 ", which is not a displacement format", v);
+      n = std::snprintf(out, capacity, "per-vertex values use format %" PRIu64 ", which is not a displacement format",
+                        v);
       break;
     case ProblemCode::GroupBiasScale:
-      n = std::snprintf(out, capacity, "group %lld: with direction bounds present, floatBias.r must be 0 and floatScale.r 1", g);
+      n = std::snprintf(out, capacity,
+                        "group %lld: with direction bounds present, floatBias.r must be 0 and floatScale.r 1", g);
       break;
     case ProblemCode::ValueByteSize:
       n = std::snprintf(out, capacity, "valueByteSize is %" PRIu64 ", the value format needs %" PRIu64, v, e);
@@ -180,10 +214,13 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       n = std::snprintf(out, capacity, "%" PRIu64 " bytes after totalByteSize", v);
       break;
     case ProblemCode::HistogramCount:
-      n = std::snprintf(out, capacity, "group %lld: histogram lists %" PRIu64 " triangles for a (level, format) that has %" PRIu64, g, v, e);
+      n = std::snprintf(out, capacity,
+                        "group %lld: histogram lists %" PRIu64 " triangles for a (level, format) that has %" PRIu64, g,
+                        v, e);
       break;
     case ProblemCode::TriangleLevel:
-      n = std::snprintf(out, capacity, "triangle %lld: level %" PRIu64 " is outside group %lld's min/max levels", t, v, g);
+      n = std::snprintf(out, capacity, "triangle %lld: level %" PRIu64 " is outside group %lld's min/max levels", t, v,
+                        g);
       break;
     case ProblemCode::ValueLayoutEnum:
       n = std::snprintf(out, capacity, "valueLayout %" PRIu64 " is not 1 (u-major) or 2 (bird curve)", v);
@@ -192,7 +229,10 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       n = std::snprintf(out, capacity, "valueFrequency %" PRIu64 " is not 1 (per-vertex) or 2 (per-triangle)", v);
       break;
     case ProblemCode::BlockLayout:
-      n = std::snprintf(out, capacity, "block-compressed values need bird-curve layout and their frequency (layout %" PRIu64 ", frequency %" PRIu64 ")", v, e);
+      n = std::snprintf(out, capacity,
+                        "block-compressed values need bird-curve layout and their frequency (layout %" PRIu64
+                        ", frequency %" PRIu64 ")",
+                        v, e);
       break;
     case ProblemCode::R11Range:
       n = std::snprintf(out, capacity, "%s holds the R11 value %" PRIu64 ", above %" PRIu64, prop, v, e);
@@ -204,10 +244,12 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       n = std::snprintf(out, capacity, "triangle %lld: packed valuesOffset %" PRIu64 " is not 4-byte aligned", t, v);
       break;
     case ProblemCode::UncompressedBlockFormat:
-      n = std::snprintf(out, capacity, "triangle %lld: uncompressed values with blockFormat %" PRIu64 " (must be 0)", t, v);
+      n = std::snprintf(out, capacity, "triangle %lld: uncompressed values with blockFormat %" PRIu64 " (must be 0)", t,
+                        v);
       break;
     case ProblemCode::MappingRange:
-      n = std::snprintf(out, capacity, "MeshTriangleMappings[%lld] = %lld is outside the %" PRIu64 " bary triangles", t, (long long)(int64_t)v, e);
+      n = std::snprintf(out, capacity, "MeshTriangleMappings[%lld] = %lld is outside the %" PRIu64 " bary triangles", t,
+                        (long long)(int64_t)v, e);
       break;
     case ProblemCode::DuplicateId:
       n = std::snprintf(out, capacity, "property id %08" PRIx64 "... appears more than once", v);
@@ -216,20 +258,22 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       n = std::snprintf(out, capacity, "padding byte at offset %" PRIu64 " is not zero", v);
       break;
     case ProblemCode::PropertyReserved:
-      n = std::snprintf(out, capacity, "%s: reserved PropertyInfo fields (padding, uncompressed length, global data) are not zero", prop);
+      n = std::snprintf(out, capacity,
+                        "%s: reserved PropertyInfo fields (padding, uncompressed length, global data) are not zero",
+                        prop);
       break;
     case ProblemCode::GroupLevels:
-      n = std::snprintf(out, capacity, "group %lld: minSubdivLevel %" PRIu64 " is above maxSubdivLevel %" PRIu64, g, v, e);
+      n = std::snprintf(out, capacity, "group %lld: minSubdivLevel %" PRIu64 " is above maxSubdivLevel %" PRIu64, g, v,
+                        e);
       break;
     case ProblemCode::FormatLevel:
-      n = std::snprintf(out, capacity, "triangle %lld: level %" PRIu64 " is above the format's maximum %" PRIu64, t, v, e);
+      n = std::snprintf(out, capacity, "triangle %lld: level %" PRIu64 " is above the format's maximum %" PRIu64, t, v,
+                        e);
       break;
     case ProblemCode::ValueFormatUnknown:
       n = std::snprintf(out, capacity, "value format %" PRIu64 " is not a known .bary format", v);
       break;
-    default:
-      n = std::snprintf(out, capacity, "unknown problem %u", unsigned(p.code));
-      break;
+    default: n = std::snprintf(out, capacity, "unknown problem %u", unsigned(p.code)); break;
   }
   return n < 0 ? 0 : size_t(n);
 }

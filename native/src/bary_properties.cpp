@@ -38,8 +38,7 @@ int32_t find_std_property(const Uuid& id) {
 
 uint32_t std_property_info_size(StdProperty p) {
   switch (p) {
-    case StdProperty::Values:
-      return sizeof(ValuesInfo);
+    case StdProperty::Values: return sizeof(ValuesInfo);
     case StdProperty::TriangleMinMaxs:
     case StdProperty::UncompressedMips:
     case StdProperty::MeshDisplacementDirections:
@@ -47,33 +46,23 @@ uint32_t std_property_info_size(StdProperty p) {
     case StdProperty::MeshTriangleMappings:
     case StdProperty::MeshTriangleFlags:
     case StdProperty::MeshPositions:
-    case StdProperty::MeshTriangleIndices:
-      return sizeof(ElementInfo);
-    default:
-      return 0;
+    case StdProperty::MeshTriangleIndices: return sizeof(ElementInfo);
+    default: return 0;
   }
 }
 
 uint32_t std_property_element_size(StdProperty p) {
   switch (p) {
-    case StdProperty::Groups:
-      return sizeof(Group);
-    case StdProperty::Triangles:
-      return sizeof(Triangle);
-    case StdProperty::TriangleUncompressedMips:
-      return sizeof(TriangleUncompressedMip);
-    case StdProperty::GroupUncompressedMips:
-      return sizeof(GroupUncompressedMip);
+    case StdProperty::Groups: return sizeof(Group);
+    case StdProperty::Triangles: return sizeof(Triangle);
+    case StdProperty::TriangleUncompressedMips: return sizeof(TriangleUncompressedMip);
+    case StdProperty::GroupUncompressedMips: return sizeof(GroupUncompressedMip);
     case StdProperty::HistogramEntries:
-    case StdProperty::MeshHistogramEntries:
-      return sizeof(HistogramEntry);
+    case StdProperty::MeshHistogramEntries: return sizeof(HistogramEntry);
     case StdProperty::GroupHistograms:
-    case StdProperty::MeshGroupHistograms:
-      return sizeof(GroupHistogramRange);
-    case StdProperty::MeshGroups:
-      return sizeof(MeshGroup);
-    default:
-      return 0;
+    case StdProperty::MeshGroupHistograms: return sizeof(GroupHistogramRange);
+    case StdProperty::MeshGroups: return sizeof(MeshGroup);
+    default: return 0;
   }
 }
 

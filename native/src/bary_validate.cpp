@@ -18,7 +18,9 @@ constexpr uint32_t kR11Pack16 = uint32_t(Format::R11_unorm_pack16);
 constexpr uint32_t kR11Packed = uint32_t(Format::R11_unorm_packed_align32);
 constexpr int32_t kNone = -1;
 
-Severity severity_of(ProblemCode c) { return uint16_t(c) >= 60 ? Severity::Strict : Severity::Error; }
+Severity severity_of(ProblemCode c) {
+  return uint16_t(c) >= 60 ? Severity::Strict : Severity::Error;
+}
 
 template <class T>
 bool read_at(const uint8_t* data, size_t size, uint64_t offset, T* out) {
@@ -27,9 +29,15 @@ bool read_at(const uint8_t* data, size_t size, uint64_t offset, T* out) {
   return true;
 }
 
-uint64_t align_up(uint64_t x, uint64_t a) { return (x + (a - 1)) / a * a; }
-uint64_t pad_to(uint64_t x, uint64_t a) { return a == 0 ? 0 : (a - x % a) % a; }
-bool is_pow2(uint64_t a) { return a != 0 && (a & (a - 1)) == 0; }
+uint64_t align_up(uint64_t x, uint64_t a) {
+  return (x + (a - 1)) / a * a;
+}
+uint64_t pad_to(uint64_t x, uint64_t a) {
+  return a == 0 ? 0 : (a - x % a) % a;
+}
+bool is_pow2(uint64_t a) {
+  return a != 0 && (a & (a - 1)) == 0;
+}
 
 // Byte size of one element of a value format; 0 when the format is unknown.
 uint32_t format_byte_size(uint32_t f) {
@@ -37,31 +45,22 @@ uint32_t format_byte_size(uint32_t f) {
     case Format::R8_unorm:
     case Format::R8_uint:
     case Format::OpaC1_rx_uint_block:
-    case Format::DispC1_r11_unorm_block:
-      return 1;
+    case Format::DispC1_r11_unorm_block: return 1;
     case Format::R16_unorm:
     case Format::R16_uint:
     case Format::R16_sint:
-    case Format::R11_unorm_pack16:
-      return 2;
+    case Format::R11_unorm_pack16: return 2;
     case Format::RG16_sfloat:
     case Format::R32_uint:
     case Format::R32_sint:
-    case Format::R32_sfloat:
-      return 4;
-    case Format::RGB16_sfloat:
-      return 6;
+    case Format::R32_sfloat: return 4;
+    case Format::RGB16_sfloat: return 6;
     case Format::RGBA16_sfloat:
-    case Format::RG32_sfloat:
-      return 8;
-    case Format::RGB32_sfloat:
-      return 12;
-    case Format::RGBA32_sfloat:
-      return 16;
-    case Format::R11_unorm_packed_align32:
-      return 1;  // a byte stream of densely packed 11-bit values
-    default:
-      return 0;
+    case Format::RG32_sfloat: return 8;
+    case Format::RGB32_sfloat: return 12;
+    case Format::RGBA32_sfloat: return 16;
+    case Format::R11_unorm_packed_align32: return 1;  // a byte stream of densely packed 11-bit values
+    default: return 0;
   }
 }
 
@@ -72,10 +71,8 @@ bool is_displacement_format(uint32_t f) {
     case Format::R32_sfloat:
     case Format::R11_unorm_pack16:
     case Format::R11_unorm_packed_align32:
-    case Format::DispC1_r11_unorm_block:
-      return true;
-    default:
-      return false;
+    case Format::DispC1_r11_unorm_block: return true;
+    default: return false;
   }
 }
 
@@ -92,32 +89,19 @@ bool mesh_format_allowed(StdProperty p, const ElementInfo& e) {
                                            {Format::RGBA32_sfloat, 16, 16}};
   static constexpr AllowedFormat kBounds[] = {{Format::RG16_sfloat, 4, 4}, {Format::RG32_sfloat, 8, 8}};
   static constexpr AllowedFormat kIndices[] = {{Format::R32_uint, 4, 4}, {Format::R16_uint, 2, 4}};
-  static constexpr AllowedFormat kMappings[] = {{Format::R32_uint, 4, 4},
-                                                {Format::R32_sint, 4, 4},
-                                                {Format::R16_uint, 2, 4},
-                                                {Format::R16_sint, 2, 4}};
+  static constexpr AllowedFormat kMappings[] = {
+      {Format::R32_uint, 4, 4}, {Format::R32_sint, 4, 4}, {Format::R16_uint, 2, 4}, {Format::R16_sint, 2, 4}};
   static constexpr AllowedFormat kFlags[] = {{Format::R8_uint, 1, 4}};
   const AllowedFormat* list = nullptr;
   size_t n = 0;
   switch (p) {
     case StdProperty::MeshDisplacementDirections:
-    case StdProperty::MeshPositions:
-      list = kVec, n = std::size(kVec);
-      break;
-    case StdProperty::MeshDisplacementDirectionBounds:
-      list = kBounds, n = std::size(kBounds);
-      break;
-    case StdProperty::MeshTriangleIndices:
-      list = kIndices, n = std::size(kIndices);
-      break;
-    case StdProperty::MeshTriangleMappings:
-      list = kMappings, n = std::size(kMappings);
-      break;
-    case StdProperty::MeshTriangleFlags:
-      list = kFlags, n = std::size(kFlags);
-      break;
-    default:
-      return true;
+    case StdProperty::MeshPositions: list = kVec, n = std::size(kVec); break;
+    case StdProperty::MeshDisplacementDirectionBounds: list = kBounds, n = std::size(kBounds); break;
+    case StdProperty::MeshTriangleIndices: list = kIndices, n = std::size(kIndices); break;
+    case StdProperty::MeshTriangleMappings: list = kMappings, n = std::size(kMappings); break;
+    case StdProperty::MeshTriangleFlags: list = kFlags, n = std::size(kFlags); break;
+    default: return true;
   }
   for (size_t i = 0; i < n; ++i)
     if (uint32_t(list[i].format) == e.element_format && list[i].size == e.element_byte_size &&
@@ -126,8 +110,12 @@ bool mesh_format_allowed(StdProperty p, const ElementInfo& e) {
   return false;
 }
 
-bool uuid_less(const Uuid& a, const Uuid& b) { return std::memcmp(&a, &b, sizeof(Uuid)) < 0; }
-bool uuid_equal(const Uuid& a, const Uuid& b) { return std::memcmp(&a, &b, sizeof(Uuid)) == 0; }
+bool uuid_less(const Uuid& a, const Uuid& b) {
+  return std::memcmp(&a, &b, sizeof(Uuid)) < 0;
+}
+bool uuid_equal(const Uuid& a, const Uuid& b) {
+  return std::memcmp(&a, &b, sizeof(Uuid)) == 0;
+}
 
 class Validator {
  public:
@@ -150,8 +138,8 @@ class Validator {
   size_t cap_;
   size_t n_ = 0;
 
-  void add(ProblemCode code, int32_t property = kNone, uint64_t value = 0, uint64_t expected = 0,
-           int64_t group = -1, int64_t triangle = -1, int32_t table_index = kNone) {
+  void add(ProblemCode code, int32_t property = kNone, uint64_t value = 0, uint64_t expected = 0, int64_t group = -1,
+           int64_t triangle = -1, int32_t table_index = kNone) {
     if (n_ < cap_) {
       Problem& p = out_[n_];
       p.code = code;
@@ -391,8 +379,7 @@ class Validator {
     const uint8_t* at = d_ + span(p).payload_offset + i * e.element_byte_size;
     switch (Format(e.element_format)) {
       case Format::R8_uint:
-      case Format::R8_unorm:
-        return *at;
+      case Format::R8_unorm: return *at;
       case Format::R16_uint:
       case Format::R16_unorm:
       case Format::R11_unorm_pack16: {
@@ -420,8 +407,7 @@ class Validator {
         std::memcpy(&x, at, 4);
         return x;
       }
-      default:
-        return 0;
+      default: return 0;
     }
   }
 
@@ -520,8 +506,8 @@ class Validator {
           range = (uint64_t(triangle_count(level)) + per_byte - 1) / per_byte;
           if (level > 12) at(ProblemCode::FormatLevel, level, 12);
         } else {
-          const uint64_t n = vi.value_frequency == uint32_t(ValueFrequency::PerTriangle) ? triangle_count(level)
-                                                                                         : vertex_count(level);
+          const uint64_t n =
+              vi.value_frequency == uint32_t(ValueFrequency::PerTriangle) ? triangle_count(level) : vertex_count(level);
           if (bf != 0) at(ProblemCode::UncompressedBlockFormat, bf, 0);
           if (fmt_ == kR11Packed) {
             range = (n * 11 + 31) / 32 * 4;
@@ -555,7 +541,8 @@ class Validator {
     }
     for (uint32_t l = 0; l <= kMaxBaryLevel; ++l)
       for (uint32_t f = 0; f < 4; ++f)
-        if (listed[l][f] != counts[l][f]) add(ProblemCode::HistogramCount, p, listed[l][f], counts[l][f], int64_t(g), -1, ti);
+        if (listed[l][f] != counts[l][f])
+          add(ProblemCode::HistogramCount, p, listed[l][f], counts[l][f], int64_t(g), -1, ti);
   }
 
   void mips(uint64_t tmips, uint64_t tris, uint64_t gmips, uint64_t groups) {
@@ -607,7 +594,8 @@ class Validator {
       info16(p, &e);
     const auto p = StdProperty::MeshTriangleMappings;
     if (!info16(p, &e) || !mesh_format_allowed(p, e)) return;
-    const bool is_signed = e.element_format == uint32_t(Format::R32_sint) || e.element_format == uint32_t(Format::R16_sint);
+    const bool is_signed =
+        e.element_format == uint32_t(Format::R32_sint) || e.element_format == uint32_t(Format::R16_sint);
     for (uint64_t i = 0; i < e.element_count; ++i) {
       const double m = element_number(p, e, i);
       if (m >= double(tris) || m < (is_signed ? -4.0 : 0.0)) {

@@ -8,7 +8,9 @@ namespace {
 
 constexpr uint64_t kMaxFile = uint64_t(1) << 63;
 
-uint64_t pad_to(uint64_t x, uint64_t a) { return (a - x % a) % a; }
+uint64_t pad_to(uint64_t x, uint64_t a) {
+  return (a - x % a) % a;
+}
 
 // Calls fn(property) in canonical order: the standard properties by kCanonicalOrder, then
 // the unknown ones in input order. O(19 n), no allocation.

@@ -48,7 +48,9 @@ inline uint32_t spread_to_even_bits(uint32_t x) {
   return x;
 }
 
-inline uint32_t low_mask(uint32_t level) { return (1u << level) - 1u; }
+inline uint32_t low_mask(uint32_t level) {
+  return (1u << level) - 1u;
+}
 
 // Rank of bird micro-triangle k among the lower cells that precede it at its level: the
 // number of upper cells before k is (k + S) / 2, where S sums +-2^r over the digits r with
@@ -71,9 +73,9 @@ inline uint32_t lower_with_rank(uint32_t rank, uint32_t level) {
   for (uint32_t r = level; r-- > 0;) {
     const uint64_t quarter = uint64_t(1) << (2 * r);
     const uint64_t half_lowers = (quarter + (uint64_t(1) << r)) / 2;  // lowers below a lower node
-    const uint64_t half_uppers = quarter - half_lowers;                // lowers below an upper node
-    const uint64_t c0 = upper ? half_uppers : half_lowers;  // children 0, 2, 3 share the parent's kind
-    const uint64_t c1 = upper ? half_lowers : half_uppers;  // child 1 is the other kind
+    const uint64_t half_uppers = quarter - half_lowers;               // lowers below an upper node
+    const uint64_t c0 = upper ? half_uppers : half_lowers;            // children 0, 2, 3 share the parent's kind
+    const uint64_t c1 = upper ? half_lowers : half_uppers;            // child 1 is the other kind
     uint32_t d;
     if (q < c0) {
       d = 0;
@@ -178,7 +180,7 @@ uint32_t bird_triangle_index(GridCell cell, uint32_t level) {
   const uint32_t c = parity_above(ones);              // complement state above each digit
   const uint32_t au = (iu ^ c) & m, av = (iv ^ c) & m, aw = (iw ^ c) & m;
   const uint32_t threes = av & ~ones;
-  const uint32_t t = parity_above(ones | threes);      // u/w swap state above each digit
+  const uint32_t t = parity_above(ones | threes);  // u/w swap state above each digit
   const uint32_t u_slot = (au & ~t) | (aw & t);
   const uint32_t twos = u_slot & ~ones & ~threes;
   const uint32_t lo = ones | threes;
@@ -202,7 +204,7 @@ MicroTriangle bird_triangle(uint32_t index, uint32_t level) {
   const GridCell c = bird_triangle_cell(index, level);
   const uint32_t lo = compact_even_bits(index) & low_mask(level);
   const uint32_t hi = compact_even_bits(index >> 1) & low_mask(level);
-  const uint32_t flipped = uint32_t(std::popcount(lo) & 1);       // odd number of 1s and 3s
+  const uint32_t flipped = uint32_t(std::popcount(lo) & 1);           // odd number of 1s and 3s
   const uint32_t eu_negative = uint32_t(std::popcount(lo & hi) & 1);  // odd number of 3s
   return cell_corners(c, flipped, eu_negative);
 }
@@ -285,9 +287,12 @@ BlockSplit block_split(uint32_t k, uint32_t base_level, uint32_t block_level) {
   for (uint32_t e = 0; e < 3; ++e) {
     const MicroVertex a = ends[e][0], c = ends[e][1];
     uint32_t base = 3;
-    if (a.v == 0 && c.v == 0) base = 0;
-    else if (a.u + a.v == n && c.u + c.v == n) base = 1;
-    else if (a.u == 0 && c.u == 0) base = 2;
+    if (a.v == 0 && c.v == 0)
+      base = 0;
+    else if (a.u + a.v == n && c.u + c.v == n)
+      base = 1;
+    else if (a.u == 0 && c.u == 0)
+      base = 2;
     b.base_edge_indices |= base << (2 * e);
   }
   return b;

@@ -121,7 +121,13 @@ def test_invalid_file_verdict(vectors: Path, name: str) -> None:
 
 def test_problem_fields_name_the_place(vectors: Path) -> None:
     (p,) = bary.validate(vectors / "bary" / "invalid" / "bad_triangle_range.bary")
-    assert (p.code, p.severity, p.property, p.group, p.triangle) == ("triangle_range", "error", "Triangles", 0, 1)
+    assert (p.code, p.severity, p.property, p.group, p.triangle) == (
+        "triangle_range",
+        "error",
+        "Triangles",
+        0,
+        1,
+    )
     assert (p.value, p.expected) == (31, 30)
     assert "triangle 1" in p.message and "30" in p.message
 

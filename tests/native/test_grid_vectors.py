@@ -59,7 +59,14 @@ def test_block_splits(layouts: dict[str, Any]) -> None:
         rows = grid.block_splits(base, BLOCK_LEVEL[fmt])
         assert len(rows) == len(case["blocks"]), (fmt, base)
         for k, (row, ref) in enumerate(zip(rows.tolist(), case["blocks"], strict=True)):
-            expected = [*ref["w"], *ref["u"], *ref["v"], ref["flipped"], ref["signBits"], ref["baseEdgeIndices"]]
+            expected = [
+                *ref["w"],
+                *ref["u"],
+                *ref["v"],
+                ref["flipped"],
+                ref["signBits"],
+                ref["baseEdgeIndices"],
+            ]
             assert row == expected, (fmt, base, k)
             assert ref["byteOffset"] == k * BLOCK_BYTES[fmt]
 

@@ -112,8 +112,8 @@ static_assert(sizeof(ElementInfo) == 16 && sizeof(HistogramEntry) == 12);
 static_assert(sizeof(GroupHistogramRange) == 8 && sizeof(MeshGroup) == 16);
 static_assert(sizeof(TriangleUncompressedMip) == 8 && sizeof(GroupUncompressedMip) == 8);
 
-inline constexpr uint8_t kMagic[16] = {0xAB, 'B', 'A', 'R', 'Y', ' ', '0', '0', '1', '0', '0', 0xBB,
-                                       0x0D, 0x0A, 0x1A, 0x0A};
+inline constexpr uint8_t kMagic[16] = {0xAB, 'B', 'A', 'R',  'Y',  ' ',  '0',  '0',
+                                       '1',  '0', '0', 0xBB, 0x0D, 0x0A, 0x1A, 0x0A};
 
 // ---- enums --------------------------------------------------------------------------------
 enum class ValueLayout : uint32_t { Undefined = 0, UMajor = 1, BirdCurve = 2 };
@@ -241,48 +241,48 @@ enum class ProblemCode : uint16_t {
   MissingProperty = 10,    // Values, Groups or Triangles absent
   DuplicateProperty = 11,  // a standard id twice
   // content (NVIDIA's rules)
-  InfoSize = 20,               // property too short for its info struct and padding
-  ValuesEmpty = 21,            // valueCount or valueByteSize is 0
-  ValueAlignment = 22,         // DispC1 not 128, others below 4
-  ValuesSize = 23,             // valueCount * valueByteSize != payload bytes
-  ArraySize = 24,              // array length not a multiple of its element size
-  GroupRange = 25,             // groups not ascending, overlapping, or outside the arrays
-  BlockFormat = 26,            // block format outside the value format's range
+  InfoSize = 20,                 // property too short for its info struct and padding
+  ValuesEmpty = 21,              // valueCount or valueByteSize is 0
+  ValueAlignment = 22,           // DispC1 not 128, others below 4
+  ValuesSize = 23,               // valueCount * valueByteSize != payload bytes
+  ArraySize = 24,                // array length not a multiple of its element size
+  GroupRange = 25,               // groups not ascending, overlapping, or outside the arrays
+  BlockFormat = 26,              // block format outside the value format's range
   TriangleOffsetAlignment = 27,  // compressed offset not a multiple of the block size
-  TriangleRange = 28,          // a triangle's values outside its group
-  TriangleOverlap = 29,        // triangle offsets descending or overlapping
-  SubdivLevel = 30,            // level above 15
-  MissingHistograms = 31,      // DispC1 / OpaC1 without HistogramEntries + GroupHistograms
-  HistogramGroups = 32,        // GroupHistograms count != group count
-  HistogramRange = 33,         // a group's histogram range outside the entries
-  MipsIncomplete = 34,         // some but not all of the three mip properties
-  MipsFormat = 35,             // mips with a value format other than DispC1
-  MeshPropertyFormat = 36,     // mesh property format / size / alignment not allowed
-  PropertySize = 37,           // Info16 elementCount * elementByteSize != payload bytes
-  MinMaxFormat = 38,           // TriangleMinMaxs in the wrong format
-  MinMaxCount = 39,            // TriangleMinMaxs elementCount != 2 * triangles
-  DisplacementFormat = 40,     // per-vertex values in a non-displacement format
-  GroupBiasScale = 41,         // direction bounds present, group bias.r != 0 or scale.r != 1
-  ValueByteSize = 42,          // valueByteSize does not match the value format
-  MipsCount = 43,              // mip tables whose counts do not match triangles / groups
+  TriangleRange = 28,            // a triangle's values outside its group
+  TriangleOverlap = 29,          // triangle offsets descending or overlapping
+  SubdivLevel = 30,              // level above 15
+  MissingHistograms = 31,        // DispC1 / OpaC1 without HistogramEntries + GroupHistograms
+  HistogramGroups = 32,          // GroupHistograms count != group count
+  HistogramRange = 33,           // a group's histogram range outside the entries
+  MipsIncomplete = 34,           // some but not all of the three mip properties
+  MipsFormat = 35,               // mips with a value format other than DispC1
+  MeshPropertyFormat = 36,       // mesh property format / size / alignment not allowed
+  PropertySize = 37,             // Info16 elementCount * elementByteSize != payload bytes
+  MinMaxFormat = 38,             // TriangleMinMaxs in the wrong format
+  MinMaxCount = 39,              // TriangleMinMaxs elementCount != 2 * triangles
+  DisplacementFormat = 40,       // per-vertex values in a non-displacement format
+  GroupBiasScale = 41,           // direction bounds present, group bias.r != 0 or scale.r != 1
+  ValueByteSize = 42,            // valueByteSize does not match the value format
+  MipsCount = 43,                // mip tables whose counts do not match triangles / groups
   // stricter checks (Severity::Strict; NVIDIA accepts these files)
-  TrailingBytes = 60,           // bytes after totalByteSize
-  HistogramCount = 61,          // histogram counts != the group's (level, format) counts
-  TriangleLevel = 62,           // triangle level outside its group's min/max
-  ValueLayoutEnum = 63,         // valueLayout not u-major or bird curve
-  ValueFrequencyEnum = 64,      // valueFrequency not per-vertex or per-triangle
-  BlockLayout = 65,             // DispC1 / OpaC1 not bird curve, or the wrong frequency
-  R11Range = 66,                // an R11_unorm_pack16 value above 2047
-  MinMaxOrder = 67,             // min > max
-  PackedRange = 68,             // packed_align32 offset not 4-byte aligned
+  TrailingBytes = 60,            // bytes after totalByteSize
+  HistogramCount = 61,           // histogram counts != the group's (level, format) counts
+  TriangleLevel = 62,            // triangle level outside its group's min/max
+  ValueLayoutEnum = 63,          // valueLayout not u-major or bird curve
+  ValueFrequencyEnum = 64,       // valueFrequency not per-vertex or per-triangle
+  BlockLayout = 65,              // DispC1 / OpaC1 not bird curve, or the wrong frequency
+  R11Range = 66,                 // an R11_unorm_pack16 value above 2047
+  MinMaxOrder = 67,              // min > max
+  PackedRange = 68,              // packed_align32 offset not 4-byte aligned
   UncompressedBlockFormat = 69,  // uncompressed triangle with blockFormat != 0
-  MappingRange = 70,            // MeshTriangleMappings index out of range
-  DuplicateId = 71,             // an unknown id twice
-  NonzeroPadding = 72,          // a padding byte between properties or info and payload != 0
-  PropertyReserved = 73,        // PropertyInfo padding / uncompressed length / global data != 0
-  GroupLevels = 74,             // group minSubdivLevel > maxSubdivLevel
-  FormatLevel = 75,             // DispC1 level above 5 or OpaC1 level above 12
-  ValueFormatUnknown = 76,      // a value format outside the list in bary.md
+  MappingRange = 70,             // MeshTriangleMappings index out of range
+  DuplicateId = 71,              // an unknown id twice
+  NonzeroPadding = 72,           // a padding byte between properties or info and payload != 0
+  PropertyReserved = 73,         // PropertyInfo padding / uncompressed length / global data != 0
+  GroupLevels = 74,              // group minSubdivLevel > maxSubdivLevel
+  FormatLevel = 75,              // DispC1 level above 5 or OpaC1 level above 12
+  ValueFormatUnknown = 76,       // a value format outside the list in bary.md
 };
 
 enum class Severity : uint8_t {
@@ -293,12 +293,12 @@ enum class Severity : uint8_t {
 struct Problem {
   ProblemCode code;
   Severity severity;
-  int32_t property;   // StdProperty, or -1; for unknown properties see table_index
+  int32_t property;     // StdProperty, or -1; for unknown properties see table_index
   int32_t table_index;  // index in the property table, or -1
-  int64_t group;      // -1 when not about one group
-  int64_t triangle;   // -1 when not about one triangle (file-global triangle index)
-  uint64_t value;     // the offending value (meaning per code), else 0
-  uint64_t expected;  // what was expected (meaning per code), else 0
+  int64_t group;        // -1 when not about one group
+  int64_t triangle;     // -1 when not about one triangle (file-global triangle index)
+  uint64_t value;       // the offending value (meaning per code), else 0
+  uint64_t expected;    // what was expected (meaning per code), else 0
 };
 
 // Where a standard property's parts sit in the file image (all offsets from data).
@@ -315,7 +315,7 @@ struct FileLayout {
   Header header;
   uint64_t property_count;  // entries in the table that lie inside the file
   PropertySpan std[kStdPropertyCount];
-  ValuesInfo values_info;                     // valid when std[Values].table_index >= 0
+  ValuesInfo values_info;                       // valid when std[Values].table_index >= 0
   ElementInfo element_info[kStdPropertyCount];  // for Info16 properties
   uint64_t group_count;
   uint64_t triangle_count;
@@ -330,8 +330,8 @@ struct ValidateOptions {
 // (which may be nullptr when capacity is 0), in the order found, and returns the total
 // number found (which may exceed capacity). `layout` may be nullptr; when given it is fully
 // written. Never reads outside the buffer, whatever it holds.
-size_t validate(const uint8_t* data, size_t size, const ValidateOptions* options, FileLayout* layout,
-                Problem* problems, size_t capacity);
+size_t validate(const uint8_t* data, size_t size, const ValidateOptions* options, FileLayout* layout, Problem* problems,
+                size_t capacity);
 
 // "file_too_small", "magic", ...: the stable name of a code; "unknown" when not a code.
 const char* problem_code_name(ProblemCode code);
@@ -354,10 +354,10 @@ struct PropertyInput {
 
 enum class WriteStatus : uint32_t {
   Ok = 0,
-  BufferTooSmall = 1,   // out_capacity < the size; *written holds the size needed
+  BufferTooSmall = 1,     // out_capacity < the size; *written holds the size needed
   DuplicateStandard = 2,  // a standard property id given twice
-  BadAlignment = 3,     // payload_alignment 0 or not a power of two
-  TooLarge = 4,         // the file would exceed 2^63 bytes
+  BadAlignment = 3,       // payload_alignment 0 or not a power of two
+  TooLarge = 4,           // the file would exceed 2^63 bytes
 };
 
 // Size of the file image serialize() writes for these properties (0 on a status other than Ok).

@@ -23,7 +23,9 @@ constexpr uint32_t vertex_count(uint32_t level) {
   return (n + 1) * (n + 2) / 2;
 }
 // 4^L micro-triangles at level L.
-constexpr uint32_t triangle_count(uint32_t level) { return 1u << (2 * level); }
+constexpr uint32_t triangle_count(uint32_t level) {
+  return 1u << (2 * level);
+}
 
 struct MicroVertex {
   uint32_t u;

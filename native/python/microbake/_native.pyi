@@ -41,7 +41,5 @@ def bary_property_table(
     data: npt.NDArray[np.uint8],
 ) -> list[tuple[tuple[int, int, int, int], int, int, int, int]]: ...
 def bary_serialize(
-    properties: list[
-        tuple[tuple[int, int, int, int], npt.NDArray[np.uint8], int, npt.NDArray[np.uint8]]
-    ],
+    properties: list[tuple[tuple[int, int, int, int], npt.NDArray[np.uint8], int, npt.NDArray[np.uint8]]],
 ) -> bytes: ...

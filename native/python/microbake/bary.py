@@ -283,14 +283,16 @@ def validate(data: Source) -> list[Problem]:
 class BaryFile:
     """A parsed ``.bary`` file: views into one immutable byte buffer."""
 
-    def __init__(self, data: npt.NDArray[np.uint8], layout: Mapping[str, Any], problems: list[Problem]) -> None:
+    def __init__(
+        self, data: npt.NDArray[np.uint8], layout: Mapping[str, Any], problems: list[Problem]
+    ) -> None:
         self._data = data
         self._layout = layout
         self.problems = problems
         spans: Mapping[str, tuple[int, int, int, int, int, int]] = layout["spans"]
         infos: Mapping[str, tuple[int, int, int, int]] = layout["element_info"]
         by_table_index: dict[int, Property] = {}
-        for name, (table_index, offset, length, payload_offset, payload_length, align) in spans.items():
+        for name, (table_index, offset, _length, payload_offset, payload_length, align) in spans.items():
             if table_index < 0:
                 continue
             info = bytes(data[offset:payload_offset][: _native.std_property_info_size(StdProperty[name])])
@@ -302,7 +304,9 @@ class BaryFile:
         self.properties: list[Property] = [by_table_index[i] for i in sorted(by_table_index)]
         self._by_name = {p.name: p for p in self.properties if p.name}
         self._element_info = {
-            name: ElementInfo(*infos[name]) for name in self._by_name if _native.std_property_info_size(StdProperty[name]) == 16
+            name: ElementInfo(*infos[name])
+            for name in self._by_name
+            if _native.std_property_info_size(StdProperty[name]) == 16
         }
 
     # ---- generic access ---------------------------------------------------------------
@@ -402,7 +406,7 @@ def from_bytes(data: bytes | bytearray | memoryview, *, strict: bool = False) ->
     return BaryFile(arr, layout, problems)
 
 
-def open(path: str | os.PathLike[str], *, strict: bool = False) -> BaryFile:  # noqa: A001
+def open(path: str | os.PathLike[str], *, strict: bool = False) -> BaryFile:
     """Reads and parses a ``.bary`` file (see :func:`from_bytes`)."""
     with builtins.open(path, "rb") as f:
         return from_bytes(f.read(), strict=strict)
@@ -564,12 +568,21 @@ def summary(f: BaryFile) -> dict[str, Any]:
         out["levels"] = {"min": int(levels.min()), "max": int(levels.max())}
     fmt = vi.format if vi else 0
     out["histogram"] = [
-        {"subdiv_level": lvl, "block_format": bf, "block_format_name": _block_format_name(fmt, bf), "count": c}
+        {
+            "subdiv_level": lvl,
+            "block_format": bf,
+            "block_format_name": _block_format_name(fmt, bf),
+            "count": c,
+        }
         for (lvl, bf), c in sorted(hist.items())
     ]
     mm = f.triangle_min_maxs
     if mm is not None and mm.size:
-        out["min_max"] = {"source": "TriangleMinMaxs", "min": mm[:, 0].min().item(), "max": mm[:, 1].max().item()}
+        out["min_max"] = {
+            "source": "TriangleMinMaxs",
+            "min": mm[:, 0].min().item(),
+            "max": mm[:, 1].max().item(),
+        }
     elif vi is not None and fmt not in _BLOCK_FORMATS and f.values is not None and f.values.size:
         vals = f.values
         out["min_max"] = {"source": "Values", "min": vals.min().item(), "max": vals.max().item()}

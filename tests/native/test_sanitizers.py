@@ -1,0 +1,54 @@
+"""The parser under ASan + UBSan (gcc): the vector verdicts, then random byte mutations."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+from microbake import bary
+
+ASAN_ENV = {
+    "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1",
+    "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
+}
+
+
+def all_vector_files(vectors: Path) -> list[Path]:
+    files = sorted((vectors / "bary").glob("*/*.bary"))
+    assert len(files) == 18
+    return files
+
+
+def test_sanitized_parser_agrees_with_the_module_on_every_vector(
+    sanitizer_tools: Path, vectors: Path
+) -> None:
+    files = all_vector_files(vectors)
+    r = subprocess.run(
+        [str(sanitizer_tools / "bary_check"), *map(str, files)], capture_output=True, text=True, env=ASAN_ENV
+    )
+    assert r.returncode == 0, r.stderr
+    assert "ERROR: AddressSanitizer" not in r.stderr and "runtime error" not in r.stderr
+    lines = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [Path(x["file"]) for x in lines] == files
+    for x, path in zip(lines, files, strict=True):
+        expected = [
+            (p.code, 0 if p.severity == "error" else 1, p.group, p.triangle) for p in bary.validate(path)
+        ]
+        got = [(c, s, -1 if g < 0 else g, -1 if t < 0 else t) for c, s, _prop, g, t in x["problems"]]
+        expected = [(c, s, -1 if g is None else g, -1 if t is None else t) for c, s, g, t in expected]
+        assert got == expected, path.name
+
+
+def test_random_mutations_under_sanitizers(sanitizer_tools: Path, vectors: Path) -> None:
+    seeds = sorted((vectors / "bary" / "valid").glob("*.bary"))
+    r = subprocess.run(
+        [str(sanitizer_tools / "bary_mutate"), "200000", "20261214", *map(str, seeds)],
+        capture_output=True,
+        text=True,
+        env=ASAN_ENV,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-4000:]
+    assert "200000 mutations, no crash" in r.stdout
+    assert "runtime error" not in r.stderr

@@ -1,0 +1,67 @@
+"""The public surface is exactly each module's __all__; a change here is a deliberate one."""
+
+from __future__ import annotations
+
+from microbake import bary, grid
+
+BARY = {
+    "GROUP_DTYPE",
+    "GROUP_HISTOGRAM_DTYPE",
+    "GROUP_MIP_DTYPE",
+    "HISTOGRAM_ENTRY_DTYPE",
+    "MESH_GROUP_DTYPE",
+    "TRIANGLE_DTYPE",
+    "TRIANGLE_MIP_DTYPE",
+    "BaryError",
+    "BaryFile",
+    "BlockFormatDispC1",
+    "BlockFormatOpaC1",
+    "ElementInfo",
+    "Format",
+    "Problem",
+    "Property",
+    "StdProperty",
+    "ValueFrequency",
+    "ValueLayout",
+    "ValuesInfo",
+    "build",
+    "format_uuid",
+    "from_bytes",
+    "open",
+    "summary",
+    "validate",
+}
+GRID = {
+    "MAX_LEVEL",
+    "VertexType",
+    "bird_triangle",
+    "bird_triangle_at",
+    "bird_triangle_cell",
+    "bird_triangle_index",
+    "bird_triangles_table",
+    "bird_vertex",
+    "bird_vertex_index",
+    "bird_vertices_table",
+    "block_splits",
+    "triangle_count",
+    "umajor_to_bird_table",
+    "umajor_triangle",
+    "umajor_triangle_cell",
+    "umajor_triangle_index",
+    "umajor_triangles_table",
+    "umajor_vertex",
+    "umajor_vertex_index",
+    "vertex_count",
+    "vertex_level",
+    "vertex_type",
+}
+
+
+def test_bary_public_api() -> None:
+    assert set(bary.__all__) == BARY
+    assert all(hasattr(bary, name) for name in bary.__all__)
+
+
+def test_grid_public_api() -> None:
+    assert set(grid.__all__) == GRID
+    assert all(hasattr(grid, name) for name in grid.__all__)

@@ -73,6 +73,7 @@ if(MICROBAKE_PYTHON)
   find_package(nanobind CONFIG REQUIRED)
   nanobind_add_module(_native NB_STATIC binding/module.cpp)
   target_link_libraries(_native PRIVATE microbake_core)
-  target_compile_options(_native PRIVATE ${MICROBAKE_WARNINGS})
+  # nanobind's headers are not -Wshadow / -Wpedantic clean: the binding gets the basic set.
+  target_compile_options(_native PRIVATE -Wall -Wextra $<$<BOOL:${MICROBAKE_WERROR}>:-Werror>)
   install(TARGETS _native LIBRARY DESTINATION microbake)
 endif()

@@ -45,7 +45,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   bary::WriteStatus st;
   const uint64_t n = bary::serialized_size(props.data(), props.size(), &st);
-  if (st != bary::WriteStatus::Ok || n > (uint64_t(64) << 20)) return 0;
+  if (st != bary::WriteStatus::Ok || n > (uint64_t(1) << 20)) return 0;  // huge alignments: keep runs fast
   std::vector<uint8_t> out(n);
   uint64_t written = 0;
   if (bary::serialize(props.data(), props.size(), out.data(), out.size(), &written) != bary::WriteStatus::Ok)

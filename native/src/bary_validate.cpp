@@ -367,7 +367,7 @@ class Validator {
     const uint32_t a = is_pow2(e->element_byte_alignment) ? e->element_byte_alignment : 1;
     if (!split_info(p, sizeof(ElementInfo), a, e)) return false;
     const uint64_t need = uint64_t(e->element_count) * e->element_byte_size;
-    if (need != s.payload_length) {
+    if (need != s.payload_length || (e->element_byte_size == 0 && e->element_count != 0)) {
       add_at(ProblemCode::PropertySize, p, s.payload_length, need);
       return false;
     }
@@ -571,7 +571,8 @@ class Validator {
     if (e.element_format != want || e.element_byte_size != format_byte_size(want))
       add_at(ProblemCode::MinMaxFormat, p, e.element_format, want);
     if (uint64_t(e.element_count) != 2 * tris) add_at(ProblemCode::MinMaxCount, p, e.element_count, 2 * tris);
-    if (!ok || e.element_format != want || e.element_byte_size != format_byte_size(want)) return;
+    if (!ok || e.element_format != want || e.element_byte_size == 0 || e.element_byte_size != format_byte_size(want))
+      return;
     const uint64_t pairs = e.element_count / 2;
     bool order_reported = false, range_reported = false;
     for (uint64_t t = 0; t < pairs; ++t) {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from microbake import bary
@@ -111,3 +112,21 @@ def test_unknown_properties_are_kept(vectors: Path) -> None:
     g = bary.from_bytes(data)
     assert [bytes(p.payload) for p in g.properties if p.name is None] == [b"hello", b"again"]
     assert g.to_bytes() == data
+
+
+def test_zero_size_elements_with_a_huge_count_are_rejected() -> None:
+    # Found by libFuzzer: elementByteSize 0 with elementCount 2^32-1 "fits" an empty payload,
+    # and the min/max scan then looped 2^31 times.
+    from microbake.bary import STD_IDS, ElementInfo, Property, _serialize
+
+    empty = np.zeros(0, np.uint8)
+    info = ElementInfo(0, 0xFFFFFFFF, 0, 4).to_bytes()
+    data = _serialize(
+        [
+            Property(STD_IDS["Groups"], "Groups", b"", empty, 1),
+            Property(STD_IDS["Triangles"], "Triangles", b"", empty, 1),
+            Property(STD_IDS["TriangleMinMaxs"], "TriangleMinMaxs", info, empty, 4),
+        ]
+    )
+    problems = bary.validate(data)
+    assert ("property_size", "TriangleMinMaxs") in {(p.code, p.property) for p in problems}

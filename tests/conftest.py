@@ -34,9 +34,7 @@ def vectors(shared: Path) -> Path:
 
 
 def _werror() -> str:
-    return (
-        "ON" if os.environ.get("MICROBAKE_WERROR", os.environ.get("CI", "")) in ("ON", "1", "true") else "OFF"
-    )
+    return "ON" if os.environ.get("MICROBAKE_WERROR", os.environ.get("CI", "")) in ("ON", "1", "true") else "OFF"
 
 
 def _cmake_build(build_dir: Path, *defines: str, env: dict[str, str] | None = None) -> None:
@@ -78,7 +76,5 @@ def fuzzer() -> Path:
             pytrace=False,
         )
     build = ROOT / "build" / "fuzz"
-    _cmake_build(
-        build, "-DCMAKE_BUILD_TYPE=RelWithDebInfo", "-DMICROBAKE_FUZZ=ON", f"-DCMAKE_CXX_COMPILER={clang}"
-    )
+    _cmake_build(build, "-DCMAKE_BUILD_TYPE=RelWithDebInfo", "-DMICROBAKE_FUZZ=ON", f"-DCMAKE_CXX_COMPILER={clang}")
     return build / "bary_fuzz"

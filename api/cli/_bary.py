@@ -46,9 +46,7 @@ def _where(p: bary.Problem) -> str:
 @bary_app.command("validate")
 def validate_cmd(
     files: Annotated[list[Path], typer.Argument(help="The .bary files to check.", show_default=False)],
-    strict: Annotated[
-        bool, typer.Option("--strict", help="Fail on Microbake's stricter checks too.")
-    ] = False,
+    strict: Annotated[bool, typer.Option("--strict", help="Fail on Microbake's stricter checks too.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON document.")] = False,
 ) -> None:
     """Check files against NVIDIA's loader/validator rules and Microbake's stricter checks.

@@ -94,112 +94,44 @@ def test_info_on_invalid_file_is_one_line(invalid: Path) -> None:
     assert len(r.stderr.strip().splitlines()) == 1 and "magic" in r.stderr
 
 
-# What ../shared/vectors/bary/README.md says of each valid file.
-README_FACTS: dict[str, dict[str, Any]] = {
-    "disp_r11_bird_lvl2_2tri": dict(
-        bytes=476,
-        format="R11_UNORM_PACK16",
-        layout="bird_curve",
-        frequency="per_vertex",
-        count=30,
-        hist=[(2, 0, 2)],
-        minmax=True,
-        mesh={},
-    ),
-    "disp_r11_umajor_lvl2_2tri": dict(
-        bytes=476,
-        format="R11_UNORM_PACK16",
-        layout="umajor",
-        frequency="per_vertex",
-        count=30,
-        hist=[(2, 0, 2)],
-        minmax=True,
-        mesh={},
-    ),
-    "disp_r11_bird_lvl2_2tri_meshprops": dict(
-        bytes=798,
-        format="R11_UNORM_PACK16",
-        layout="bird_curve",
-        frequency="per_vertex",
-        count=30,
-        hist=[(2, 0, 2)],
-        minmax=True,
-        mesh={
-            "MeshDisplacementDirectionBounds": "RG32_SFLOAT",
-            "MeshDisplacementDirections": "RGB32_SFLOAT",
-            "MeshTriangleFlags": "R8_UINT",
-        },
-    ),
-    "disp_dispc1_bird_lvl3_2tri": dict(
-        bytes=796,
-        format="DISPC1_R11_UNORM_BLOCK",
-        layout="bird_curve",
-        frequency="per_vertex",
-        count=128,
-        hist=[(3, 1, 2)],
-        minmax=True,
-        mesh={},
-    ),
-    "disp_dispc1_bird_lvl5_2tri": dict(
-        bytes=924,
-        format="DISPC1_R11_UNORM_BLOCK",
-        layout="bird_curve",
-        frequency="per_vertex",
-        count=None,
-        hist=None,
-        level=5,
-        minmax=True,
-        mesh={},
-    ),
-    "opacity_1bit_bird_lvl2_2tri": dict(
-        bytes=480,
-        format="OPAC1_RX_UINT_BLOCK",
-        layout="bird_curve",
-        frequency="per_triangle",
-        count=4,
-        hist=[(2, 1, 2)],
-        minmax=False,
-        mesh={},
-    ),
-    "opacity_2bit_bird_lvl3_2tri": dict(
-        bytes=508,
-        format="OPAC1_RX_UINT_BLOCK",
-        layout="bird_curve",
-        frequency="per_triangle",
-        count=32,
-        hist=[(3, 2, 2)],
-        minmax=False,
-        mesh={},
-    ),
+# What ../shared/vectors/bary/README.md says of each valid file: bytes, value format, layout,
+# frequency, value count, (level, block format, triangles), TriangleMinMaxs, mesh properties.
+# (The lvl5 file's README row names only the level; 924 bytes leave room for one 128-byte
+# lvl5 block per triangle, nothing else.)
+MESH = {
+    "MeshDisplacementDirectionBounds": "RG32_SFLOAT",
+    "MeshDisplacementDirections": "RGB32_SFLOAT",
+    "MeshTriangleFlags": "R8_UINT",
 }
+# fmt: off
+R11, DC1, OC1, BIRD = "R11_UNORM_PACK16", "DISPC1_R11_UNORM_BLOCK", "OPAC1_RX_UINT_BLOCK", "bird_curve"
+README_FACTS: dict[str, tuple[Any, ...]] = {
+    "disp_r11_bird_lvl2_2tri":     (476, R11, BIRD, "per_vertex", 30, (2, 0, 2), True, {}),
+    "disp_r11_umajor_lvl2_2tri":   (476, R11, "umajor", "per_vertex", 30, (2, 0, 2), True, {}),
+    "disp_r11_bird_lvl2_2tri_meshprops": (798, R11, BIRD, "per_vertex", 30, (2, 0, 2), True, MESH),
+    "disp_dispc1_bird_lvl3_2tri":  (796, DC1, BIRD, "per_vertex", 128, (3, 1, 2), True, {}),
+    "disp_dispc1_bird_lvl5_2tri":  (924, DC1, BIRD, "per_vertex", 256, (5, 3, 2), True, {}),
+    "opacity_1bit_bird_lvl2_2tri": (480, OC1, BIRD, "per_triangle", 4, (2, 1, 2), False, {}),
+    "opacity_2bit_bird_lvl3_2tri": (508, OC1, BIRD, "per_triangle", 32, (3, 2, 2), False, {}),
+}
+# fmt: on
 
 
 def test_info_json_agrees_with_the_readme(valid: list[Path]) -> None:
     assert {p.stem for p in valid} == set(README_FACTS)
     for path in valid:
-        facts = README_FACTS[path.stem]
+        size, fmt, layout, freq, count, hist, minmax, mesh = README_FACTS[path.stem]
         r = run("bary", "info", "--json", str(path))
         assert r.returncode == 0, r.stderr
         info = json.loads(r.stdout)
-        assert info["bytes"] == facts["bytes"] == path.stat().st_size
+        assert info["bytes"] == size == path.stat().st_size
         v = info["values"]
-        assert (v["format"], v["layout"], v["frequency"]) == (
-            facts["format"],
-            facts["layout"],
-            facts["frequency"],
-        )
-        if facts["count"] is not None:
-            assert v["count"] == facts["count"]
+        assert (v["format"], v["layout"], v["frequency"], v["count"]) == (fmt, layout, freq, count)
         assert info["triangles"] == 2
-        hist = [(h["subdiv_level"], h["block_format"], h["count"]) for h in info["histogram"]]
-        if facts["hist"] is not None:
-            assert hist == facts["hist"]
-        else:
-            assert [h[0] for h in hist] == [facts["level"]] and sum(h[2] for h in hist) == 2
-        assert ("min_max" in info and info["min_max"]["source"] == "TriangleMinMaxs") == facts["minmax"]
-        mesh = {p["name"]: p["format"] for p in info["properties"] if p["name"].startswith("Mesh")}
-        assert mesh == facts["mesh"]
-        assert info["levels"]["min"] == info["levels"]["max"]
+        assert [(h["subdiv_level"], h["block_format"], h["count"]) for h in info["histogram"]] == [hist]
+        assert info["levels"] == {"min": hist[0], "max": hist[0]}
+        assert ("min_max" in info and info["min_max"]["source"] == "TriangleMinMaxs") == minmax
+        assert {p["name"]: p["format"] for p in info["properties"] if p["name"].startswith("Mesh")} == mesh
     # min/max read from the annotated file
     info = json.loads(run("bary", "info", "--json", str(valid[2])).stdout)
     assert info["min_max"] == {"source": "TriangleMinMaxs", "min": 700, "max": 1801}

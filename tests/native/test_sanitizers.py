@@ -20,9 +20,7 @@ def all_vector_files(vectors: Path) -> list[Path]:
     return files
 
 
-def test_sanitized_parser_agrees_with_the_module_on_every_vector(
-    sanitizer_tools: Path, vectors: Path
-) -> None:
+def test_sanitized_parser_agrees_with_the_module_on_every_vector(sanitizer_tools: Path, vectors: Path) -> None:
     files = all_vector_files(vectors)
     r = subprocess.run(
         [str(sanitizer_tools / "bary_check"), *map(str, files)], capture_output=True, text=True, env=ASAN_ENV
@@ -32,9 +30,7 @@ def test_sanitized_parser_agrees_with_the_module_on_every_vector(
     lines = [json.loads(line) for line in r.stdout.splitlines()]
     assert [Path(x["file"]) for x in lines] == files
     for x, path in zip(lines, files, strict=True):
-        expected = [
-            (p.code, 0 if p.severity == "error" else 1, p.group, p.triangle) for p in bary.validate(path)
-        ]
+        expected = [(p.code, 0 if p.severity == "error" else 1, p.group, p.triangle) for p in bary.validate(path)]
         got = [(c, s, -1 if g < 0 else g, -1 if t < 0 else t) for c, s, _prop, g, t in x["problems"]]
         expected = [(c, s, -1 if g is None else g, -1 if t is None else t) for c, s, g, t in expected]
         assert got == expected, path.name

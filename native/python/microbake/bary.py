@@ -283,9 +283,7 @@ def validate(data: Source) -> list[Problem]:
 class BaryFile:
     """A parsed ``.bary`` file: views into one immutable byte buffer."""
 
-    def __init__(
-        self, data: npt.NDArray[np.uint8], layout: Mapping[str, Any], problems: list[Problem]
-    ) -> None:
+    def __init__(self, data: npt.NDArray[np.uint8], layout: Mapping[str, Any], problems: list[Problem]) -> None:
         self._data = data
         self._layout = layout
         self.problems = problems

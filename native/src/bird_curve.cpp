@@ -19,51 +19,6 @@
 namespace microbake {
 namespace {
 
-// Bits r of the result: XOR of bits r+1 .. 15 of x ("parity strictly above r").
-inline uint32_t parity_above(uint32_t x) {
-  uint32_t y = x & 0xFFFFu;
-  y ^= y >> 1;
-  y ^= y >> 2;
-  y ^= y >> 4;
-  y ^= y >> 8;
-  return y >> 1;
-}
-
-// Even bits of x (bits 0, 2, 4, ...) compacted into bits 0, 1, 2, ...
-inline uint32_t compact_even_bits(uint32_t x) {
-  x &= 0x55555555u;
-  x = (x | (x >> 1)) & 0x33333333u;
-  x = (x | (x >> 2)) & 0x0F0F0F0Fu;
-  x = (x | (x >> 4)) & 0x00FF00FFu;
-  x = (x | (x >> 8)) & 0x0000FFFFu;
-  return x;
-}
-
-inline uint32_t spread_to_even_bits(uint32_t x) {
-  x &= 0x0000FFFFu;
-  x = (x | (x << 8)) & 0x00FF00FFu;
-  x = (x | (x << 4)) & 0x0F0F0F0Fu;
-  x = (x | (x << 2)) & 0x33333333u;
-  x = (x | (x << 1)) & 0x55555555u;
-  return x;
-}
-
-inline uint32_t low_mask(uint32_t level) {
-  return (1u << level) - 1u;
-}
-
-// Rank of bird micro-triangle k among the lower cells that precede it at its level: the
-// number of upper cells before k is (k + S) / 2, where S sums +-2^r over the digits r with
-// an odd value (1 or 3), + when the digits above r hold an odd number of 1s.
-inline uint32_t lower_rank(uint32_t k) {
-  const uint32_t lo = compact_even_bits(k);
-  const uint32_t hi = compact_even_bits(k >> 1);
-  const uint32_t ones = lo & ~hi;
-  const uint32_t odd_above = parity_above(ones);
-  const int64_t s = int64_t(lo & odd_above) - int64_t(lo & ~odd_above);
-  return uint32_t((int64_t(k) - s) / 2);
-}
-
 // Inverse of lower_rank over lower cells at `level`: walks the digits from the top, one
 // subtraction each (the only query here whose cost grows with the level, at most 15 steps).
 inline uint32_t lower_with_rank(uint32_t rank, uint32_t level) {
@@ -97,11 +52,6 @@ inline uint32_t lower_with_rank(uint32_t rank, uint32_t level) {
 
 }  // namespace
 
-uint32_t umajor_vertex_index(uint32_t u, uint32_t v, uint32_t level) {
-  const uint32_t n = 1u << level;
-  return u * (n + 2) - u * (u + 1) / 2 + v;
-}
-
 MicroVertex umajor_vertex(uint32_t index, uint32_t level) {
   // Row u starts at u(N+2) - u(u+1)/2; solve the quadratic, then fix the rounding.
   const int64_t n = int64_t(1) << level;
@@ -112,11 +62,6 @@ MicroVertex umajor_vertex(uint32_t index, uint32_t level) {
   while (u > 0 && row_start(u) > int64_t(index)) --u;
   while (u < n && row_start(u + 1) <= int64_t(index)) ++u;
   return {uint32_t(u), uint32_t(int64_t(index) - row_start(u))};
-}
-
-uint32_t umajor_triangle_index(GridCell cell, uint32_t level) {
-  const uint32_t n = 1u << level;
-  return cell.u * 2 * n - cell.u * cell.u + 2 * cell.v + cell.upper;
 }
 
 GridCell umajor_triangle_cell(uint32_t index, uint32_t level) {
@@ -171,39 +116,10 @@ MicroTriangle umajor_triangle(uint32_t index, uint32_t level) {
   return t;
 }
 
-uint32_t bird_triangle_index(GridCell cell, uint32_t level) {
-  const uint32_t m = low_mask(level);
-  const uint32_t n = 1u << level;
-  const uint32_t iu = cell.u, iv = cell.v;
-  const uint32_t iw = n - 1 - cell.upper - iu - iv;
-  const uint32_t ones = ~(iu ^ iv) & ~(iu ^ iw) & m;  // all three bits equal -> middle child
-  const uint32_t c = parity_above(ones);              // complement state above each digit
-  const uint32_t au = (iu ^ c) & m, av = (iv ^ c) & m, aw = (iw ^ c) & m;
-  const uint32_t threes = av & ~ones;
-  const uint32_t t = parity_above(ones | threes);  // u/w swap state above each digit
-  const uint32_t u_slot = (au & ~t) | (aw & t);
-  const uint32_t twos = u_slot & ~ones & ~threes;
-  const uint32_t lo = ones | threes;
-  const uint32_t hi = twos | threes;
-  return spread_to_even_bits(lo) | (spread_to_even_bits(hi) << 1);
-}
-
-GridCell bird_triangle_cell(uint32_t index, uint32_t level) {
-  const uint32_t m = low_mask(level);
-  const uint32_t lo = compact_even_bits(index) & m;
-  const uint32_t hi = compact_even_bits(index >> 1) & m;
-  const uint32_t ones = lo & ~hi, threes = lo & hi, twos = hi & ~lo, zeros = ~hi & ~lo & m;
-  const uint32_t c = parity_above(ones) & m;
-  const uint32_t t = parity_above(lo) & m;
-  const uint32_t iu = ((twos & ~t) | (zeros & t)) ^ c;
-  const uint32_t iv = threes ^ c;
-  return {iu & m, iv & m, uint32_t(std::popcount(ones) & 1)};
-}
-
 MicroTriangle bird_triangle(uint32_t index, uint32_t level) {
   const GridCell c = bird_triangle_cell(index, level);
-  const uint32_t lo = compact_even_bits(index) & low_mask(level);
-  const uint32_t hi = compact_even_bits(index >> 1) & low_mask(level);
+  const uint32_t lo = detail::compact_even_bits(index) & detail::low_mask(level);
+  const uint32_t hi = detail::compact_even_bits(index >> 1) & detail::low_mask(level);
   const uint32_t flipped = uint32_t(std::popcount(lo) & 1);           // odd number of 1s and 3s
   const uint32_t eu_negative = uint32_t(std::popcount(lo & hi) & 1);  // odd number of 3s
   return cell_corners(c, flipped, eu_negative);
@@ -227,20 +143,6 @@ uint32_t bird_triangle_at(float u, float v, uint32_t level) {
   return bird_triangle_index({uint32_t(iu), uint32_t(iv), upper}, level);
 }
 
-uint32_t bird_vertex_index(uint32_t u, uint32_t v, uint32_t level) {
-  const uint32_t n = 1u << level;
-  const uint32_t w = n - u - v;
-  if (u == 0 && v == 0) return 0;
-  if (u == n) return 1;
-  if (v == n) return 2;
-  const uint32_t t = uint32_t(std::countr_zero(u | v | w));
-  const uint32_t vl = level - t;  // this vertex's level, >= 1
-  const uint32_t ru = u >> t, rv = v >> t;
-  const uint32_t slot = (ru & 1u) ? ((rv & 1u) ? 1u : 2u) : 0u;
-  const uint32_t k = bird_triangle_index({ru >> 1, rv >> 1, 0}, vl - 1);
-  return vertex_count(vl - 1) + 3 * lower_rank(k) + slot;
-}
-
 MicroVertex bird_vertex(uint32_t index, uint32_t level) {
   const uint32_t n = 1u << level;
   if (index == 0) return {0, 0};
@@ -254,23 +156,6 @@ MicroVertex bird_vertex(uint32_t index, uint32_t level) {
   const uint32_t ru = 2 * c.u + (slot != 0), rv = 2 * c.v + (slot != 2);
   const uint32_t scale = level - vl;
   return {ru << scale, rv << scale};
-}
-
-uint32_t vertex_level(uint32_t u, uint32_t v, uint32_t level) {
-  const uint32_t n = 1u << level;
-  const uint32_t w = n - u - v;
-  if ((u == n) || (v == n) || (w == n)) return 0;
-  return level - uint32_t(std::countr_zero(u | v | w));
-}
-
-VertexType vertex_type(uint32_t u, uint32_t v, uint32_t level) {
-  const uint32_t n = 1u << level;
-  const uint32_t w = n - u - v;
-  if (u == n || v == n || w == n) return VertexType::Corner;
-  if (w == 0) return VertexType::Edge1;
-  if (u == 0) return VertexType::Edge2;
-  if (v == 0) return VertexType::Edge0;
-  return VertexType::Interior;
 }
 
 BlockSplit block_split(uint32_t k, uint32_t base_level, uint32_t block_level) {

@@ -12,15 +12,18 @@
 
 #include "microbake/bary.h"
 #include "microbake/bird_curve.h"
+#include "microbake/dispc1.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 namespace mb = microbake;
 namespace bary = microbake::bary;
+namespace dispc1 = microbake::dispc1;
 
 namespace {
 
 using Bytes = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using U16 = nb::ndarray<const uint16_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
 void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
@@ -138,6 +141,24 @@ nb::bytes serialize(const std::vector<std::tuple<Uuid4, Bytes, uint32_t, Bytes>>
   st = bary::serialize(in.data(), in.size(), reinterpret_cast<uint8_t*>(out.data()), out.size(), &written);
   if (st != bary::WriteStatus::Ok || written != size) throw nb::value_error("serialization failed");
   return nb::bytes(out.data(), out.size());
+}
+
+dispc1::BlockFormat check_format(uint32_t f) {
+  if (!dispc1::is_valid(dispc1::BlockFormat(f)))
+    throw nb::value_error(("DispC1 block format " + std::to_string(f) + " is not 1, 2 or 3").c_str());
+  return dispc1::BlockFormat(f);
+}
+
+dispc1::Layout check_layout(uint32_t layout) {
+  if (layout != 1 && layout != 2) throw nb::value_error("layout must be 1 (u-major) or 2 (bird curve)");
+  return dispc1::Layout(layout);
+}
+
+void check_values(const U16& values, size_t count) {
+  if (values.shape(0) != count)
+    throw nb::value_error(("expected " + std::to_string(count) + " values, got " + std::to_string(values.shape(0))).c_str());
+  for (size_t i = 0; i < count; ++i)
+    if (values.data()[i] > 2047) throw nb::value_error("UNORM11 values must be at most 2047");
 }
 
 }  // namespace
@@ -321,6 +342,49 @@ NB_MODULE(_native, m) {
         return owned_array(std::move(out), {count, 9});
       },
       "base_level"_a, "block_level"_a);
+
+  // ---- DispC1 ----
+  m.def("dispc1_decode_block", [](uint32_t format, Bytes block) {
+    const auto f = check_format(format);
+    if (block.shape(0) != dispc1::block_bytes(f)) throw nb::value_error("block has the wrong size for its format");
+    std::vector<uint16_t> out(mb::vertex_count(dispc1::block_level(f)));
+    dispc1::decode_block(f, block.data(), out.data());
+    const size_t n = out.size();
+    return owned_array(std::move(out), {n});
+  }, "format"_a, "block"_a);
+  m.def("dispc1_encode_block", [](uint32_t format, uint32_t level, U16 ref, uint32_t strategy) {
+    const auto f = check_format(format);
+    check_level(level, dispc1::block_level(f));
+    check_values(ref, mb::vertex_count(level));
+    if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
+    std::string block(dispc1::block_bytes(f), '\0');
+    std::vector<uint16_t> dec(mb::vertex_count(level));
+    const uint64_t sse = dispc1::encode_block(f, level, ref.data(), dispc1::Strategy(strategy),
+                                              reinterpret_cast<uint8_t*>(block.data()), dec.data());
+    const size_t n = dec.size();
+    return nb::make_tuple(nb::bytes(block.data(), block.size()), owned_array(std::move(dec), {n}), sse);
+  }, "format"_a, "level"_a, "ref"_a, "strategy"_a);
+  m.def("dispc1_decode_triangle", [](uint32_t format, uint32_t level, Bytes data, uint32_t layout) {
+    const auto f = check_format(format);
+    check_level(level, dispc1::kMaxLevel);
+    if (data.shape(0) < dispc1::triangle_bytes(f, level)) throw nb::value_error("not enough bytes for the triangle");
+    std::vector<uint16_t> out(mb::vertex_count(level));
+    dispc1::decode_triangle(f, level, data.data(), check_layout(layout), out.data());
+    const size_t n = out.size();
+    return owned_array(std::move(out), {n});
+  }, "format"_a, "level"_a, "data"_a, "layout"_a);
+  m.def("dispc1_encode_triangle", [](uint32_t format, uint32_t level, U16 ref, uint32_t layout, uint32_t strategy) {
+    const auto f = check_format(format);
+    check_level(level, dispc1::kMaxLevel);
+    check_values(ref, mb::vertex_count(level));
+    if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
+    std::string data(dispc1::triangle_bytes(f, level), '\0');
+    std::vector<uint16_t> dec(mb::vertex_count(level));
+    const uint64_t sse = dispc1::encode_triangle(f, level, ref.data(), check_layout(layout), dispc1::Strategy(strategy),
+                                                 reinterpret_cast<uint8_t*>(data.data()), dec.data());
+    const size_t n = dec.size();
+    return nb::make_tuple(nb::bytes(data.data(), data.size()), owned_array(std::move(dec), {n}), sse);
+  }, "format"_a, "level"_a, "ref"_a, "layout"_a, "strategy"_a);
 
   // ---- .bary ----
   nb::list names, ids, order;

@@ -29,6 +29,7 @@ add_library(microbake_core STATIC
   src/bary_write.cpp
   src/dispc1_decode.cpp
   src/dispc1_encode.cpp
+  src/dispc1_mesh.cpp
 )
 target_include_directories(microbake_core PUBLIC include)
 target_compile_options(microbake_core PRIVATE ${MICROBAKE_WARNINGS})

@@ -23,6 +23,8 @@ namespace dispc1 = microbake::dispc1;
 namespace {
 
 using Bytes = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using U32 = nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using U64 = nb::ndarray<const uint64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using U16 = nb::ndarray<const uint16_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
@@ -156,7 +158,8 @@ dispc1::Layout check_layout(uint32_t layout) {
 
 void check_values(const U16& values, size_t count) {
   if (values.shape(0) != count)
-    throw nb::value_error(("expected " + std::to_string(count) + " values, got " + std::to_string(values.shape(0))).c_str());
+    throw nb::value_error(
+        ("expected " + std::to_string(count) + " values, got " + std::to_string(values.shape(0))).c_str());
   for (size_t i = 0; i < count; ++i)
     if (values.data()[i] > 2047) throw nb::value_error("UNORM11 values must be at most 2047");
 }
@@ -344,47 +347,147 @@ NB_MODULE(_native, m) {
       "base_level"_a, "block_level"_a);
 
   // ---- DispC1 ----
-  m.def("dispc1_decode_block", [](uint32_t format, Bytes block) {
-    const auto f = check_format(format);
-    if (block.shape(0) != dispc1::block_bytes(f)) throw nb::value_error("block has the wrong size for its format");
-    std::vector<uint16_t> out(mb::vertex_count(dispc1::block_level(f)));
-    dispc1::decode_block(f, block.data(), out.data());
-    const size_t n = out.size();
-    return owned_array(std::move(out), {n});
-  }, "format"_a, "block"_a);
-  m.def("dispc1_encode_block", [](uint32_t format, uint32_t level, U16 ref, uint32_t strategy) {
-    const auto f = check_format(format);
-    check_level(level, dispc1::block_level(f));
-    check_values(ref, mb::vertex_count(level));
-    if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
-    std::string block(dispc1::block_bytes(f), '\0');
-    std::vector<uint16_t> dec(mb::vertex_count(level));
-    const uint64_t sse = dispc1::encode_block(f, level, ref.data(), dispc1::Strategy(strategy),
-                                              reinterpret_cast<uint8_t*>(block.data()), dec.data());
-    const size_t n = dec.size();
-    return nb::make_tuple(nb::bytes(block.data(), block.size()), owned_array(std::move(dec), {n}), sse);
-  }, "format"_a, "level"_a, "ref"_a, "strategy"_a);
-  m.def("dispc1_decode_triangle", [](uint32_t format, uint32_t level, Bytes data, uint32_t layout) {
-    const auto f = check_format(format);
-    check_level(level, dispc1::kMaxLevel);
-    if (data.shape(0) < dispc1::triangle_bytes(f, level)) throw nb::value_error("not enough bytes for the triangle");
-    std::vector<uint16_t> out(mb::vertex_count(level));
-    dispc1::decode_triangle(f, level, data.data(), check_layout(layout), out.data());
-    const size_t n = out.size();
-    return owned_array(std::move(out), {n});
-  }, "format"_a, "level"_a, "data"_a, "layout"_a);
-  m.def("dispc1_encode_triangle", [](uint32_t format, uint32_t level, U16 ref, uint32_t layout, uint32_t strategy) {
-    const auto f = check_format(format);
-    check_level(level, dispc1::kMaxLevel);
-    check_values(ref, mb::vertex_count(level));
-    if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
-    std::string data(dispc1::triangle_bytes(f, level), '\0');
-    std::vector<uint16_t> dec(mb::vertex_count(level));
-    const uint64_t sse = dispc1::encode_triangle(f, level, ref.data(), check_layout(layout), dispc1::Strategy(strategy),
-                                                 reinterpret_cast<uint8_t*>(data.data()), dec.data());
-    const size_t n = dec.size();
-    return nb::make_tuple(nb::bytes(data.data(), data.size()), owned_array(std::move(dec), {n}), sse);
-  }, "format"_a, "level"_a, "ref"_a, "layout"_a, "strategy"_a);
+  m.def(
+      "dispc1_decode_block",
+      [](uint32_t format, Bytes block) {
+        const auto f = check_format(format);
+        if (block.shape(0) != dispc1::block_bytes(f)) throw nb::value_error("block has the wrong size for its format");
+        std::vector<uint16_t> out(mb::vertex_count(dispc1::block_level(f)));
+        dispc1::decode_block(f, block.data(), out.data());
+        const size_t n = out.size();
+        return owned_array(std::move(out), {n});
+      },
+      "format"_a, "block"_a);
+  m.def(
+      "dispc1_encode_block",
+      [](uint32_t format, uint32_t level, U16 ref, uint32_t strategy) {
+        const auto f = check_format(format);
+        check_level(level, dispc1::block_level(f));
+        check_values(ref, mb::vertex_count(level));
+        if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
+        std::string block(dispc1::block_bytes(f), '\0');
+        std::vector<uint16_t> dec(mb::vertex_count(level));
+        const uint64_t sse = dispc1::encode_block(f, level, ref.data(), dispc1::Strategy(strategy),
+                                                  reinterpret_cast<uint8_t*>(block.data()), dec.data());
+        const size_t n = dec.size();
+        return nb::make_tuple(nb::bytes(block.data(), block.size()), owned_array(std::move(dec), {n}), sse);
+      },
+      "format"_a, "level"_a, "ref"_a, "strategy"_a);
+  m.def(
+      "dispc1_decode_triangle",
+      [](uint32_t format, uint32_t level, Bytes data, uint32_t layout) {
+        const auto f = check_format(format);
+        check_level(level, dispc1::kMaxLevel);
+        if (data.shape(0) < dispc1::triangle_bytes(f, level))
+          throw nb::value_error("not enough bytes for the triangle");
+        std::vector<uint16_t> out(mb::vertex_count(level));
+        dispc1::decode_triangle(f, level, data.data(), check_layout(layout), out.data());
+        const size_t n = out.size();
+        return owned_array(std::move(out), {n});
+      },
+      "format"_a, "level"_a, "data"_a, "layout"_a);
+  m.def(
+      "dispc1_encode_triangle",
+      [](uint32_t format, uint32_t level, U16 ref, uint32_t layout, uint32_t strategy) {
+        const auto f = check_format(format);
+        check_level(level, dispc1::kMaxLevel);
+        check_values(ref, mb::vertex_count(level));
+        if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
+        std::string data(dispc1::triangle_bytes(f, level), '\0');
+        std::vector<uint16_t> dec(mb::vertex_count(level));
+        const uint64_t sse =
+            dispc1::encode_triangle(f, level, ref.data(), check_layout(layout), dispc1::Strategy(strategy),
+                                    reinterpret_cast<uint8_t*>(data.data()), dec.data());
+        const size_t n = dec.size();
+        return nb::make_tuple(nb::bytes(data.data(), data.size()), owned_array(std::move(dec), {n}), sse);
+      },
+      "format"_a, "level"_a, "ref"_a, "layout"_a, "strategy"_a);
+
+  m.def(
+      "dispc1_compress_mesh",
+      [](U32 indices, Bytes levels, U16 values, nb::object value_offsets, uint32_t layout, float min_psnr,
+         uint32_t max_error, uint32_t formats, uint32_t lossless_boundary, uint32_t threads, uint32_t strategy) {
+        const size_t t = levels.shape(0);
+        if (indices.shape(0) != 3 * t) throw nb::value_error("indices must hold 3 vertex ids per triangle");
+        if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
+        if (t > UINT32_MAX) throw nb::value_error("too many triangles");
+        const uint64_t* offsets = nullptr;
+        U64 off_arr;
+        uint64_t needed = 0;
+        for (size_t i = 0; i < t; ++i) {
+          if (levels.data()[i] > dispc1::kMaxLevel) throw nb::value_error("DispC1 levels are 0..5");
+          needed += mb::vertex_count(levels.data()[i]);
+        }
+        if (!value_offsets.is_none()) {
+          off_arr = nb::cast<U64>(value_offsets);
+          if (off_arr.shape(0) != t) throw nb::value_error("value_offsets needs one entry per triangle");
+          offsets = off_arr.data();
+          for (size_t i = 0; i < t; ++i)
+            if (offsets[i] + mb::vertex_count(levels.data()[i]) > values.shape(0))
+              throw nb::value_error("a triangle's values lie outside the values array");
+        } else if (values.shape(0) < needed) {
+          throw nb::value_error("values holds fewer values than the levels need");
+        }
+        dispc1::MeshInput in{uint32_t(t), indices.data(), levels.data(), values.data(), offsets, check_layout(layout)};
+        if (lossless_boundary > 2)
+          throw nb::value_error("lossless_boundary is 0 (off), 1 (all edge vertices) or 2 (even)");
+        dispc1::CompressOptions opt{min_psnr,          max_error, formats,
+                                    lossless_boundary, threads,   dispc1::Strategy(strategy)};
+        std::vector<uint8_t> data(dispc1::compressed_bound(levels.data(), uint32_t(t), formats));
+        std::vector<uint32_t> byte_offsets(t);
+        std::vector<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
+        dispc1::MeshOutput out{data.data(),          data.size(),    byte_offsets.data(),
+                               block_formats.data(), min_max.data(), decoded.data()};
+        std::vector<uint32_t> conflicts(2 * 64);
+        dispc1::MeshResult r;
+        {
+          nb::gil_scoped_release release;
+          r = dispc1::compress_mesh(in, opt, out, conflicts.data(), 64);
+        }
+        if (r.status == dispc1::MeshStatus::LevelJump) {
+          std::string msg = "neighbouring triangles differ by more than one subdivision level:";
+          for (uint32_t i = 0; i < std::min<uint32_t>(r.conflict_count, 64); ++i)
+            msg += " (" + std::to_string(conflicts[2 * i]) + ", " + std::to_string(conflicts[2 * i + 1]) + ")";
+          if (r.conflict_count > 64) msg += " ... (" + std::to_string(r.conflict_count) + " pairs)";
+          throw nb::value_error(msg.c_str());
+        }
+        if (r.status == dispc1::MeshStatus::BadValue) throw nb::value_error("UNORM11 values must be at most 2047");
+        if (r.status != dispc1::MeshStatus::Ok) throw nb::value_error("DispC1 mesh compression failed");
+        nb::list hist;
+        for (uint32_t l = 0; l <= dispc1::kMaxLevel; ++l)
+          for (uint32_t f = 1; f <= 3; ++f)
+            if (r.histogram[l][f]) hist.append(nb::make_tuple(r.histogram[l][f], l, f));
+        const size_t nd = decoded.size();
+        return nb::make_tuple(nb::bytes(data.data(), r.data_size), owned_array(std::move(byte_offsets), {t}),
+                              owned_array(std::move(block_formats), {t}), owned_array(std::move(min_max), {t, 2}),
+                              owned_array(std::move(decoded), {nd}), hist, r.edge_mismatches, r.gate_failures);
+      },
+      "indices"_a, "levels"_a, "values"_a, "value_offsets"_a, "layout"_a, "min_psnr"_a, "max_error"_a, "formats"_a,
+      "lossless_boundary"_a, "threads"_a, "strategy"_a);
+  m.def(
+      "dispc1_decompress_mesh",
+      [](Bytes levels, Bytes data, U32 byte_offsets, U16 block_formats, uint32_t layout, uint32_t threads) {
+        const size_t t = levels.shape(0);
+        if (byte_offsets.shape(0) != t || block_formats.shape(0) != t)
+          throw nb::value_error("byte_offsets and block_formats need one entry per triangle");
+        uint64_t total = 0;
+        for (size_t i = 0; i < t; ++i) {
+          const uint32_t lv = levels.data()[i];
+          if (lv > dispc1::kMaxLevel) throw nb::value_error("DispC1 levels are 0..5");
+          const auto f = check_format(block_formats.data()[i]);
+          if (uint64_t(byte_offsets.data()[i]) + dispc1::triangle_bytes(f, lv) > data.shape(0))
+            throw nb::value_error(("triangle " + std::to_string(i) + "'s blocks lie outside the data").c_str());
+          total += mb::vertex_count(lv);
+        }
+        std::vector<uint16_t> values(total);
+        {
+          nb::gil_scoped_release release;
+          dispc1::decompress_mesh(uint32_t(t), levels.data(), data.data(), byte_offsets.data(), block_formats.data(),
+                                  check_layout(layout), nullptr, values.data(), threads);
+        }
+        return owned_array(std::move(values), {size_t(total)});
+      },
+      "levels"_a, "data"_a, "byte_offsets"_a, "block_formats"_a, "layout"_a, "threads"_a);
 
   // ---- .bary ----
   nb::list names, ids, order;

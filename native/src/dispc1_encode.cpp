@@ -33,7 +33,9 @@ struct Choice {
   uint32_t err;
 };
 
-inline int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+inline int64_t floor_div(int64_t a, int64_t b) {
+  return a >= 0 ? a / b : -((-a + b - 1) / b);
+}
 
 // The correction c in [-2^(n-1), 2^(n-1)) whose decoded value (p + c 2^s) mod 2048 is
 // closest to ref in plain integer distance; ties go to the lower c.
@@ -163,8 +165,8 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
 // By strategy. Optimized: its own rule, and when that departs from the reference anywhere,
 // the reference too, keeping the better. All blocks of a triangle follow one rule, so
 // sibling blocks decode their shared edges alike.
-uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* bird, Strategy strategy,
-                         uint8_t* data, uint16_t* out) {
+uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* bird, Strategy strategy, uint8_t* data,
+                         uint16_t* out) {
   bool diverged = false;
   const uint64_t sse = encode_all(fc, level, bird, strategy == Strategy::Optimized, data, out, &diverged);
   if (!diverged) return sse;

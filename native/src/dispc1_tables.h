@@ -13,13 +13,13 @@ inline constexpr uint32_t kMaxBlockValues = 561;  // vertex_count(5)
 
 // One micro-vertex of a block, in the block's bird order.
 struct VertexCode {
-  uint16_t a, b;   // parent slots (the ends of the coarser edge it bisects)
-  uint16_t bit;    // first bit of its correction field (lvl3: of its value)
-  uint8_t width;   // correction width n_level
-  uint8_t level;   // vertex level 0..F
-  uint8_t type;    // 0 interior, 1 edge0, 2 edge1, 3 edge2 (corners: 0, unused)
-  uint8_t edge;    // 1 on the block's boundary (corners included)
-  uint8_t u, v;    // block-local coordinates
+  uint16_t a, b;  // parent slots (the ends of the coarser edge it bisects)
+  uint16_t bit;   // first bit of its correction field (lvl3: of its value)
+  uint8_t width;  // correction width n_level
+  uint8_t level;  // vertex level 0..F
+  uint8_t type;   // 0 interior, 1 edge0, 2 edge1, 3 edge2 (corners: 0, unused)
+  uint8_t edge;   // 1 on the block's boundary (corners included)
+  uint8_t u, v;   // block-local coordinates
 };
 
 struct FormatCode {
@@ -99,7 +99,9 @@ constexpr FormatCode make_format(uint32_t format) {
 
 inline constexpr FormatCode kFormats[3] = {make_format(1), make_format(2), make_format(3)};
 
-constexpr const FormatCode& format_code(BlockFormat f) { return kFormats[uint32_t(f) - 1]; }
+constexpr const FormatCode& format_code(BlockFormat f) {
+  return kFormats[uint32_t(f) - 1];
+}
 
 // bird index of each u-major vertex, per level 0..5
 struct LevelOrder {

@@ -19,16 +19,24 @@ namespace microbake::dispc1 {
 enum class BlockFormat : uint32_t { Lvl3Pack512 = 1, Lvl4Pack1024 = 2, Lvl5Pack1024 = 3 };
 inline constexpr uint32_t kMaxLevel = 5;
 
-constexpr bool is_valid(BlockFormat f) { return uint32_t(f) >= 1 && uint32_t(f) <= 3; }
+constexpr bool is_valid(BlockFormat f) {
+  return uint32_t(f) >= 1 && uint32_t(f) <= 3;
+}
 // Subdivision level of one block: 3, 4, 5.
-constexpr uint32_t block_level(BlockFormat f) { return uint32_t(f) + 2; }
+constexpr uint32_t block_level(BlockFormat f) {
+  return uint32_t(f) + 2;
+}
 // 64, 128, 128.
-constexpr uint32_t block_bytes(BlockFormat f) { return f == BlockFormat::Lvl3Pack512 ? 64 : 128; }
+constexpr uint32_t block_bytes(BlockFormat f) {
+  return f == BlockFormat::Lvl3Pack512 ? 64 : 128;
+}
 // Blocks of a base triangle of `level`: 4^max(0, level - block_level).
 constexpr uint32_t block_count(BlockFormat f, uint32_t level) {
   return level > block_level(f) ? 1u << (2 * (level - block_level(f))) : 1u;
 }
-constexpr uint32_t triangle_bytes(BlockFormat f, uint32_t level) { return block_count(f, level) * block_bytes(f); }
+constexpr uint32_t triangle_bytes(BlockFormat f, uint32_t level) {
+  return block_count(f, level) * block_bytes(f);
+}
 
 // Value order of a triangle's values (numbers as .bary's ValueLayout).
 enum class Layout : uint32_t { UMajor = 1, BirdCurve = 2 };
@@ -64,47 +72,48 @@ uint64_t encode_triangle(BlockFormat f, uint32_t level, const uint16_t* ref, Lay
 // ---- mesh codec -------------------------------------------------------------------------
 struct MeshInput {
   uint32_t triangle_count;
-  const uint32_t* indices;         // 3 vertex ids per triangle (W, U, V corners), for adjacency
-  const uint8_t* levels;           // per triangle, 0..5
-  const uint16_t* values;          // per triangle vertex_count(level) values, back to back
-  const uint64_t* value_offsets;   // per triangle start in `values`; nullptr: back to back in order
-  Layout layout;                   // order of each triangle's values
+  const uint32_t* indices;        // 3 vertex ids per triangle (W, U, V corners), for adjacency
+  const uint8_t* levels;          // per triangle, 0..5
+  const uint16_t* values;         // per triangle vertex_count(level) values, back to back
+  const uint64_t* value_offsets;  // per triangle start in `values`; nullptr: back to back in order
+  Layout layout;                  // order of each triangle's values
 };
 
 struct CompressOptions {
-  float min_psnr;            // per block, 10 log10(2048^2 / MSE), block-edge vertices weighted 1/2; <= 0: off
-  uint32_t max_error;        // > 0: every vertex within this |error| (replaces the PSNR gate)
-  uint32_t formats;          // bit f set: BlockFormat f allowed (0 -> all three)
-  uint32_t lossless_boundary;  // 1: mesh-boundary edges decode exactly (all edge vertices)
-  uint32_t threads;          // 0 or 1: one thread; the output never depends on it
+  float min_psnr;              // per block, 10 log10(2048^2 / MSE), block-edge vertices weighted 1/2; <= 0: off
+  uint32_t max_error;          // > 0: every vertex within this |error| (replaces the PSNR gate)
+  uint32_t formats;            // bit f set: BlockFormat f allowed (0 -> all three)
+  uint32_t lossless_boundary;  // 1: mesh-boundary edges decode exactly (all edge vertices);
+                               // 2: only their even vertices (NVIDIA's requireLosslessMeshEdges)
+  uint32_t threads;            // 0 or 1: one thread; the output never depends on it
   Strategy strategy;
 };
 
 struct MeshOutput {
-  uint8_t* data;                 // compressed values; capacity >= compressed_bound()
+  uint8_t* data;  // compressed values; capacity >= compressed_bound()
   uint64_t data_capacity;
-  uint32_t* byte_offsets;        // per triangle
-  uint16_t* block_formats;       // per triangle
-  uint16_t* min_max;             // per triangle decoded {min, max}
-  uint16_t* decoded;             // optional: decoded values, same layout and offsets as the input
+  uint32_t* byte_offsets;   // per triangle
+  uint16_t* block_formats;  // per triangle
+  uint16_t* min_max;        // per triangle decoded {min, max}
+  uint16_t* decoded;        // optional: decoded values, same layout and offsets as the input
 };
 
 enum class MeshStatus : uint32_t {
   Ok = 0,
-  LevelJump = 1,        // neighbours more than one level apart; see conflicts
-  BadLevel = 2,         // a level above 5
+  LevelJump = 1,  // neighbours more than one level apart; see conflicts
+  BadLevel = 2,   // a level above 5
   BufferTooSmall = 3,
-  NoFormat = 4,         // no allowed format
-  BadValue = 5,         // an input value above 2047
+  NoFormat = 4,  // no allowed format
+  BadValue = 5,  // an input value above 2047
 };
 
 struct MeshResult {
   MeshStatus status;
-  uint64_t data_size;            // bytes written to data
+  uint64_t data_size;                    // bytes written to data
   uint64_t histogram[kMaxLevel + 1][4];  // triangles per (level, block format)
-  uint32_t conflict_count;       // LevelJump: offending neighbour pairs found
-  uint32_t edge_mismatches;      // shared-edge vertices that could not be made equal (0 when watertight)
-  uint32_t gate_failures;        // triangles that met no quality gate and took the last format
+  uint32_t conflict_count;               // LevelJump: offending neighbour pairs found
+  uint32_t edge_mismatches;              // shared-edge vertices that could not be made equal (0 when watertight)
+  uint32_t gate_failures;                // triangles that met no quality gate and took the last format
 };
 
 // Upper bound of the compressed size for these levels (every triangle in its largest allowed

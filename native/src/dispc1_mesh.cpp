@@ -1,0 +1,444 @@
+// DispC1 mesh compressor and decompressor: per-triangle format choice under a quality gate,
+// watertight across shared edges, multi-threaded with output independent of the thread count.
+//
+// Order of work: levels low to high; within a level, formats from most to least compact. A
+// pass encodes every pending triangle of the level with one format, in parallel, from the
+// current inputs; then, sequentially in triangle order, it checks same-pass neighbours for
+// edges that decoded differently (the later triangle is re-encoded against the earlier one's
+// decoded edge), and copies every newly coded triangle's decoded edges into the inputs of its
+// uncoded neighbours (all edge vertices at the same level, the even ones one level finer),
+// marking them constrained: a later format is accepted only if it reproduces them exactly.
+// Every step depends only on the inputs and the triangle order, never on thread timing.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <thread>
+#include <vector>
+
+#include "dispc1_tables.h"
+
+namespace microbake::dispc1 {
+namespace {
+
+template <class Fn>
+void parallel_for(uint32_t count, uint32_t threads, Fn&& fn) {
+  if (threads <= 1 || count < 2) {
+    for (uint32_t i = 0; i < count; ++i) fn(i);
+    return;
+  }
+  std::atomic<uint32_t> next{0};
+  auto work = [&] {
+    for (uint32_t i; (i = next.fetch_add(1, std::memory_order_relaxed)) < count;) fn(i);
+  };
+  std::vector<std::thread> pool;
+  const uint32_t extra = std::min(threads, count) - 1;
+  pool.reserve(extra);
+  for (uint32_t t = 0; t < extra; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+}
+
+// Bird indices of the N+1 vertices of edge e of a level-L triangle, from its first corner
+// (edge 0 W->U, 1 U->V, 2 V->W).
+void edge_vertices(uint32_t level, uint32_t e, uint16_t* out) {
+  const uint32_t n = 1u << level;
+  for (uint32_t i = 0; i <= n; ++i) {
+    const uint32_t u = e == 0 ? i : e == 1 ? n - i : 0;
+    const uint32_t v = e == 0 ? 0 : e == 1 ? i : n - i;
+    out[i] = uint16_t(bird_vertex_index(u, v, level));
+  }
+}
+
+struct Neighbour {
+  uint32_t tri;        // the other triangle
+  uint8_t edge;        // our edge
+  uint8_t other_edge;  // its edge
+  uint8_t reversed;    // its edge runs the other way
+};
+
+struct Formats {
+  BlockFormat order[3];
+  uint32_t count;
+};
+
+// Allowed formats for a level, fewest bytes first; on equal size the one with more bits
+// per level (the lower block level) first.
+Formats format_order(uint32_t level, uint32_t allowed) {
+  Formats f{};
+  for (uint32_t b = 1; b <= 3; ++b)
+    if (allowed & (1u << b)) f.order[f.count++] = BlockFormat(b);
+  std::stable_sort(f.order, f.order + f.count, [level](BlockFormat a, BlockFormat b) {
+    const uint32_t sa = triangle_bytes(a, level), sb = triangle_bytes(b, level);
+    return sa != sb ? sa < sb : block_level(a) < block_level(b);
+  });
+  return f;
+}
+
+class MeshCompressor {
+ public:
+  MeshCompressor(const MeshInput& in, const CompressOptions& opt, const MeshOutput& out)
+      : in_(in), opt_(opt), out_(out), t_(in.triangle_count) {}
+
+  MeshResult run(uint32_t* conflicts, uint32_t conflict_capacity) {
+    MeshResult r{};
+    const uint32_t allowed = (opt_.formats & 0xE) ? (opt_.formats & 0xE) : 0xE;
+    for (uint32_t t = 0; t < t_; ++t)
+      if (in_.levels[t] > kMaxLevel) return r.status = MeshStatus::BadLevel, r;
+    load_inputs();
+    for (uint64_t i = 0; i < work_.size(); ++i)
+      if (work_[i] > 2047) return r.status = MeshStatus::BadValue, r;
+    build_adjacency();
+    for (uint32_t t = 0; t < t_; ++t)
+      for (const Neighbour& nb : adj_[t])
+        if (nb.tri > t && std::abs(int(in_.levels[t]) - int(in_.levels[nb.tri])) > 1) {
+          if (r.conflict_count < conflict_capacity && conflicts) {
+            conflicts[2 * r.conflict_count] = t;
+            conflicts[2 * r.conflict_count + 1] = nb.tri;
+          }
+          ++r.conflict_count;
+        }
+    if (r.conflict_count) return r.status = MeshStatus::LevelJump, r;
+    unify_inputs();
+    if (opt_.lossless_boundary) constrain_boundaries();
+
+    coded_.assign(t_, 0);
+    format_.assign(t_, 0);
+    bytes_.assign(size_t(t_) * 1024, 0);
+    decoded_.assign(work_.size(), 0);
+    for (uint32_t level = 0; level <= kMaxLevel; ++level) {
+      std::vector<uint32_t> pending;
+      for (uint32_t t = 0; t < t_; ++t)
+        if (in_.levels[t] == level) pending.push_back(t);
+      if (pending.empty()) continue;
+      const Formats fo = format_order(level, allowed);
+      for (uint32_t k = 0; k < fo.count && !pending.empty(); ++k)
+        pending = pass(pending, fo.order[k], k + 1 == fo.count, r);
+    }
+    return layout_output(r);
+  }
+
+ private:
+  const MeshInput& in_;
+  const CompressOptions& opt_;
+  const MeshOutput& out_;
+  uint32_t t_;
+  std::vector<uint64_t> start_;       // per triangle: first value in work_ / decoded_
+  std::vector<uint16_t> original_;    // the input, bird order
+  std::vector<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
+  std::vector<uint8_t> constrained_;  // per value: must decode exactly to work_
+  std::vector<uint16_t> decoded_;
+  std::vector<std::vector<Neighbour>> adj_;
+  std::vector<uint8_t> coded_, format_;
+  std::vector<uint8_t> bytes_;  // 1024 bytes per triangle (the largest triangle)
+
+  uint32_t level(uint32_t t) const { return in_.levels[t]; }
+
+  void load_inputs() {
+    start_.resize(t_ + 1);
+    uint64_t total = 0;
+    for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
+    start_[t_] = total;
+    original_.resize(total);
+    uint64_t packed = 0;
+    for (uint32_t t = 0; t < t_; ++t) {
+      const uint32_t n = vertex_count(level(t));
+      const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : packed);
+      packed += n;
+      uint16_t* dst = original_.data() + start_[t];
+      if (in_.layout == Layout::BirdCurve) {
+        std::memcpy(dst, src, n * sizeof(uint16_t));
+      } else {
+        const uint16_t* order = detail::kOrders[level(t)].bird_of_umajor;
+        for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i];
+      }
+    }
+    work_ = original_;
+    constrained_.assign(total, 0);
+  }
+
+  void build_adjacency() {
+    struct HalfEdge {
+      uint32_t lo, hi, tri, edge, from;
+    };
+    std::vector<HalfEdge> h;
+    h.reserve(size_t(t_) * 3);
+    for (uint32_t t = 0; t < t_; ++t)
+      for (uint32_t e = 0; e < 3; ++e) {
+        const uint32_t a = in_.indices[3 * t + e], b = in_.indices[3 * t + (e + 1) % 3];
+        if (a == b) continue;
+        h.push_back({std::min(a, b), std::max(a, b), t, e, a});
+      }
+    std::sort(h.begin(), h.end(), [](const HalfEdge& x, const HalfEdge& y) {
+      return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.tri != y.tri ? x.tri < y.tri : x.edge < y.edge;
+    });
+    adj_.assign(t_, {});
+    boundary_.assign(size_t(t_) * 3, 0);
+    for (size_t i = 0; i < h.size();) {
+      size_t j = i;
+      while (j < h.size() && h[j].lo == h[i].lo && h[j].hi == h[i].hi) ++j;
+      if (j - i == 1) boundary_[3 * h[i].tri + h[i].edge] = 1;
+      for (size_t a = i; a < j; ++a)
+        for (size_t b = i; b < j; ++b)
+          if (a != b && h[a].tri != h[b].tri)
+            adj_[h[a].tri].push_back(
+                {h[b].tri, uint8_t(h[a].edge), uint8_t(h[b].edge), uint8_t(h[a].from != h[b].from)});
+      i = j;
+    }
+  }
+  std::vector<uint8_t> boundary_;
+
+  // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
+  // Same level: every edge vertex; nb one level finer: its even edge vertices.
+  void copy_edge(uint32_t t, const Neighbour& nb, const std::vector<uint16_t>& src, bool constrain) {
+    const uint32_t lt = level(t), ln = level(nb.tri);
+    if (ln != lt && ln != lt + 1) return;
+    uint16_t mine[33], theirs[33];
+    edge_vertices(lt, nb.edge, mine);
+    edge_vertices(ln, nb.other_edge, theirs);
+    const uint32_t n = 1u << lt, scale = ln - lt, nn = 1u << ln;
+    for (uint32_t i = 0; i <= n; ++i) {
+      const uint32_t j = nb.reversed ? nn - (i << scale) : (i << scale);
+      const uint64_t dst = start_[nb.tri] + theirs[j];
+      work_[dst] = src[start_[t] + mine[i]];
+      if (constrain) constrained_[dst] = 1;
+    }
+  }
+
+  // Before coding: one value per shared vertex (the lower triangle's, the coarser one's on
+  // edges between levels), corners included, so neighbours start from equal inputs.
+  void unify_inputs() {
+    // corners: the value of the lowest triangle that uses the mesh vertex
+    std::vector<std::pair<uint32_t, uint64_t>> corner;  // (vertex id, position in work_)
+    corner.reserve(size_t(t_) * 3);
+    for (uint32_t t = 0; t < t_; ++t)
+      for (uint32_t c = 0; c < 3; ++c) corner.emplace_back(in_.indices[3 * t + c], start_[t] + c);
+    std::stable_sort(corner.begin(), corner.end(), [](auto& a, auto& b) { return a.first < b.first; });
+    for (size_t i = 1; i < corner.size(); ++i)
+      if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
+    for (uint32_t t = 0; t < t_; ++t)
+      for (const Neighbour& nb : adj_[t])
+        if ((level(nb.tri) == level(t) && nb.tri > t) || level(nb.tri) == level(t) + 1) copy_edge(t, nb, work_, false);
+  }
+
+  void constrain_boundaries() {
+    uint16_t ev[33];
+    for (uint32_t t = 0; t < t_; ++t)
+      for (uint32_t e = 0; e < 3; ++e)
+        if (boundary_[3 * t + e]) {
+          edge_vertices(level(t), e, ev);
+          // 1: every edge vertex; 2: the even ones only (NVIDIA's requireLosslessMeshEdges)
+          const uint32_t step = opt_.lossless_boundary == 2 ? 2 : 1;
+          for (uint32_t i = 0; i <= (1u << level(t)); i += step) constrained_[start_[t] + ev[i]] = 1;
+        }
+  }
+
+  // Encodes t with f into its scratch bytes and decoded_; true when the gate and the
+  // constraints hold.
+  bool try_format(uint32_t t, BlockFormat f) {
+    const uint32_t lv = level(t), n = vertex_count(lv);
+    const uint16_t* w = work_.data() + start_[t];
+    uint16_t* dec = decoded_.data() + start_[t];
+    encode_triangle(f, lv, w, Layout::BirdCurve, opt_.strategy, bytes_.data() + size_t(t) * 1024, dec);
+    const uint8_t* con = constrained_.data() + start_[t];
+    for (uint32_t i = 0; i < n; ++i)
+      if (con[i] && dec[i] != w[i]) return false;
+    return gate(t, f, dec);
+  }
+
+  bool gate(uint32_t t, BlockFormat f, const uint16_t* dec) const {
+    const uint32_t lv = level(t), n = vertex_count(lv);
+    const uint16_t* ref = original_.data() + start_[t];
+    if (opt_.max_error > 0) {
+      for (uint32_t i = 0; i < n; ++i)
+        if (uint32_t(std::abs(int(ref[i]) - int(dec[i]))) > opt_.max_error) return false;
+      return true;
+    }
+    if (!(opt_.min_psnr > 0)) return true;
+    const double limit = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
+    const detail::FormatCode& fc = detail::format_code(f);
+    auto block_ok = [&](const uint16_t* map, uint32_t count) {
+      double num = 0, den = 0;
+      for (uint32_t i = 0; i < count; ++i) {
+        const uint32_t b = map[i];
+        const double wgt = fc.v[i].edge ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+        num += wgt * d * d;
+        den += wgt;
+      }
+      return num <= limit * den;
+    };
+    if (lv <= fc.level) {
+      // one block; its edge flags at level lv are the base triangle's edges
+      double num = 0, den = 0;
+      const uint32_t nn = 1u << lv;
+      for (uint32_t u = 0; u <= nn; ++u)
+        for (uint32_t v = 0; u + v <= nn; ++v) {
+          const uint32_t b = bird_vertex_index(u, v, lv);
+          const double wgt = (u == 0 || v == 0 || u + v == nn) ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+          num += wgt * d * d;
+          den += wgt;
+        }
+      return num <= limit * den;
+    }
+    const detail::SplitMap& m = *detail::split_map(lv, fc.level);
+    for (uint32_t k = 0; k < m.blocks; ++k)
+      if (!block_ok(m.base[k], m.per_block)) return false;
+    return true;
+  }
+
+  void commit(uint32_t t, BlockFormat f) {
+    coded_[t] = 1;
+    format_[t] = uint8_t(f);
+  }
+
+  void propagate(uint32_t t) {
+    for (const Neighbour& nb : adj_[t])
+      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_, true);
+  }
+
+  bool edges_agree(uint32_t t, const Neighbour& nb) const {
+    uint16_t mine[33], theirs[33];
+    edge_vertices(level(t), nb.edge, mine);
+    edge_vertices(level(nb.tri), nb.other_edge, theirs);
+    const uint32_t n = 1u << level(t);
+    for (uint32_t i = 0; i <= n; ++i) {
+      const uint32_t j = nb.reversed ? n - i : i;
+      if (decoded_[start_[t] + mine[i]] != decoded_[start_[nb.tri] + theirs[j]]) return false;
+    }
+    return true;
+  }
+
+  std::vector<uint32_t> pass(const std::vector<uint32_t>& pending, BlockFormat f, bool last, MeshResult& r) {
+    std::vector<uint8_t> ok(pending.size(), 0);
+    parallel_for(uint32_t(pending.size()), opt_.threads, [&](uint32_t i) { ok[i] = try_format(pending[i], f); });
+    std::vector<uint32_t> passed, repair, rest;
+    for (size_t i = 0; i < pending.size(); ++i) {
+      const uint32_t t = pending[i];
+      if (!ok[i]) {
+        rest.push_back(t);
+        continue;
+      }
+      // a same-level neighbour coded earlier in this pass whose shared edge decoded differently
+      bool clash = false;
+      for (const Neighbour& nb : adj_[t])
+        if (coded_[nb.tri] && level(nb.tri) == level(t) && !edges_agree(t, nb)) clash = true;
+      if (clash) {
+        repair.push_back(t);
+        continue;
+      }
+      commit(t, f);
+      passed.push_back(t);
+    }
+    for (const uint32_t t : passed) propagate(t);
+    // Repairs, one by one in triangle order: each now carries its coded neighbours' edges.
+    for (const uint32_t t : repair) {
+      if (try_format(t, f)) {
+        commit(t, f);
+        propagate(t);
+      } else {
+        rest.push_back(t);
+      }
+    }
+    std::sort(rest.begin(), rest.end());
+    if (last) {
+      for (const uint32_t t : rest) {  // the last resort: keep it, and count what it misses
+        try_format(t, f);
+        const uint16_t* w = work_.data() + start_[t];
+        const uint16_t* dec = decoded_.data() + start_[t];
+        const uint8_t* con = constrained_.data() + start_[t];
+        for (uint32_t i = 0; i < vertex_count(level(t)); ++i) r.edge_mismatches += con[i] && dec[i] != w[i];
+        r.gate_failures += !gate(t, f, dec);
+        commit(t, f);
+        propagate(t);
+      }
+      rest.clear();
+    }
+    return rest;
+  }
+
+  MeshResult layout_output(MeshResult& r) {
+    uint64_t offset = 0;
+    std::vector<uint64_t> offsets(t_);
+    for (uint32_t t = 0; t < t_; ++t) {
+      const BlockFormat f = BlockFormat(format_[t]);
+      if (block_bytes(f) == 128) offset = (offset + 127) / 128 * 128;
+      offsets[t] = offset;
+      offset += triangle_bytes(f, level(t));
+    }
+    if (offset > out_.data_capacity || offset > UINT32_MAX) {
+      r.status = MeshStatus::BufferTooSmall;
+      r.data_size = offset;
+      return r;
+    }
+    std::memset(out_.data, 0, offset);
+    for (uint32_t t = 0; t < t_; ++t) {
+      const BlockFormat f = BlockFormat(format_[t]);
+      const uint32_t lv = level(t), n = vertex_count(lv);
+      std::memcpy(out_.data + offsets[t], bytes_.data() + size_t(t) * 1024, triangle_bytes(f, lv));
+      out_.byte_offsets[t] = uint32_t(offsets[t]);
+      out_.block_formats[t] = uint16_t(f);
+      ++r.histogram[lv][uint32_t(f)];
+      const uint16_t* dec = decoded_.data() + start_[t];
+      const auto [mn, mx] = std::minmax_element(dec, dec + n);
+      out_.min_max[2 * t] = *mn;
+      out_.min_max[2 * t + 1] = *mx;
+    }
+    if (out_.decoded) {
+      uint64_t packed = 0;
+      for (uint32_t t = 0; t < t_; ++t) {
+        const uint32_t lv = level(t), n = vertex_count(lv);
+        uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : packed);
+        packed += n;
+        const uint16_t* dec = decoded_.data() + start_[t];
+        if (in_.layout == Layout::BirdCurve) {
+          std::memcpy(dst, dec, n * sizeof(uint16_t));
+        } else {
+          const uint16_t* order = detail::kOrders[lv].bird_of_umajor;
+          for (uint32_t i = 0; i < n; ++i) dst[i] = dec[order[i]];
+        }
+      }
+    }
+    r.data_size = offset;
+    r.status = MeshStatus::Ok;
+    return r;
+  }
+};
+
+}  // namespace
+
+uint64_t compressed_bound(const uint8_t* levels, uint32_t triangle_count, uint32_t formats) {
+  const uint32_t allowed = (formats & 0xE) ? (formats & 0xE) : 0xE;
+  uint64_t total = 0;
+  for (uint32_t t = 0; t < triangle_count; ++t) {
+    uint32_t largest = 0;
+    for (uint32_t b = 1; b <= 3; ++b)
+      if (allowed & (1u << b))
+        largest = std::max(largest, triangle_bytes(BlockFormat(b), std::min(levels[t], uint8_t(5))));
+    total += largest + 127;
+  }
+  return total;
+}
+
+MeshResult compress_mesh(const MeshInput& input, const CompressOptions& options, const MeshOutput& output,
+                         uint32_t* conflicts, uint32_t conflict_capacity) {
+  MeshCompressor c(input, options, output);
+  return c.run(conflicts, conflict_capacity);
+}
+
+void decompress_mesh(uint32_t triangle_count, const uint8_t* levels, const uint8_t* data, const uint32_t* byte_offsets,
+                     const uint16_t* block_formats, Layout layout, const uint64_t* value_offsets, uint16_t* values,
+                     uint32_t threads) {
+  std::vector<uint64_t> starts;
+  if (!value_offsets) {
+    starts.resize(triangle_count);
+    uint64_t s = 0;
+    for (uint32_t t = 0; t < triangle_count; ++t) starts[t] = s, s += vertex_count(levels[t]);
+    value_offsets = starts.data();
+  }
+  parallel_for(triangle_count, threads, [&](uint32_t t) {
+    decode_triangle(BlockFormat(block_formats[t]), levels[t], data + byte_offsets[t], layout,
+                    values + value_offsets[t]);
+  });
+}
+
+}  // namespace microbake::dispc1

@@ -406,7 +406,7 @@ NB_MODULE(_native, m) {
   m.def(
       "dispc1_compress_mesh",
       [](U32 indices, Bytes levels, U16 values, nb::object value_offsets, uint32_t layout, float min_psnr,
-         uint32_t max_error, uint32_t formats, uint32_t lossless_boundary, uint32_t threads, uint32_t strategy) {
+         int32_t max_error, uint32_t formats, uint32_t lossless_boundary, uint32_t threads, uint32_t strategy) {
         const size_t t = levels.shape(0);
         if (indices.shape(0) != 3 * t) throw nb::value_error("indices must hold 3 vertex ids per triangle");
         if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
@@ -462,8 +462,8 @@ NB_MODULE(_native, m) {
                               owned_array(std::move(block_formats), {t}), owned_array(std::move(min_max), {t, 2}),
                               owned_array(std::move(decoded), {nd}), hist, r.edge_mismatches, r.gate_failures);
       },
-      "indices"_a, "levels"_a, "values"_a, "value_offsets"_a, "layout"_a, "min_psnr"_a, "max_error"_a, "formats"_a,
-      "lossless_boundary"_a, "threads"_a, "strategy"_a);
+      "indices"_a, "levels"_a, "values"_a, "value_offsets"_a.none(), "layout"_a, "min_psnr"_a, "max_error"_a,
+      "formats"_a, "lossless_boundary"_a, "threads"_a, "strategy"_a);
   m.def(
       "dispc1_decompress_mesh",
       [](Bytes levels, Bytes data, U32 byte_offsets, U16 block_formats, uint32_t layout, uint32_t threads) {

@@ -111,9 +111,9 @@ class MeshCompressor {
       for (uint32_t t = 0; t < t_; ++t)
         if (in_.levels[t] == level) pending.push_back(t);
       if (pending.empty()) continue;
-      const Formats fo = format_order(level, allowed);
-      for (uint32_t k = 0; k < fo.count && !pending.empty(); ++k)
-        pending = pass(pending, fo.order[k], k + 1 == fo.count, r);
+      order_ = format_order(level, allowed);
+      for (uint32_t k = 0; k < order_.count && !pending.empty(); ++k)
+        pending = pass(pending, order_.order[k], k + 1 == order_.count, r);
     }
     return layout_output(r);
   }
@@ -187,6 +187,7 @@ class MeshCompressor {
     }
   }
   std::vector<uint8_t> boundary_;
+  Formats order_{};  // of the level being coded
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
@@ -233,9 +234,9 @@ class MeshCompressor {
         }
   }
 
-  // Encodes t with f into its scratch bytes and decoded_; true when the gate and the
-  // constraints hold.
-  bool try_format(uint32_t t, BlockFormat f) {
+  // Encodes t with f into its scratch bytes and decoded_; true when the constrained
+  // vertices decode exactly.
+  bool try_format_constraints(uint32_t t, BlockFormat f) {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* w = work_.data() + start_[t];
     uint16_t* dec = decoded_.data() + start_[t];
@@ -243,15 +244,23 @@ class MeshCompressor {
     const uint8_t* con = constrained_.data() + start_[t];
     for (uint32_t i = 0; i < n; ++i)
       if (con[i] && dec[i] != w[i]) return false;
-    return gate(t, f, dec);
+    return true;
   }
 
+  // ... and the quality gate holds.
+  bool try_format(uint32_t t, BlockFormat f) {
+    return try_format_constraints(t, f) && gate(t, f, decoded_.data() + start_[t]);
+  }
+
+  // The quality gate on this triangle's own choices: constrained vertices (whose values its
+  // neighbours fixed, and which must decode exactly) do not count.
   bool gate(uint32_t t, BlockFormat f, const uint16_t* dec) const {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* ref = original_.data() + start_[t];
-    if (opt_.max_error > 0) {
+    const uint8_t* con = constrained_.data() + start_[t];
+    if (opt_.max_error >= 0) {
       for (uint32_t i = 0; i < n; ++i)
-        if (uint32_t(std::abs(int(ref[i]) - int(dec[i]))) > opt_.max_error) return false;
+        if (!con[i] && std::abs(int(ref[i]) - int(dec[i])) > opt_.max_error) return false;
       return true;
     }
     if (!(opt_.min_psnr > 0)) return true;
@@ -261,7 +270,7 @@ class MeshCompressor {
       double num = 0, den = 0;
       for (uint32_t i = 0; i < count; ++i) {
         const uint32_t b = map[i];
-        const double wgt = fc.v[i].edge ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+        const double wgt = con[b] ? 0.0 : fc.v[i].edge ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
         num += wgt * d * d;
         den += wgt;
       }
@@ -274,7 +283,8 @@ class MeshCompressor {
       for (uint32_t u = 0; u <= nn; ++u)
         for (uint32_t v = 0; u + v <= nn; ++v) {
           const uint32_t b = bird_vertex_index(u, v, lv);
-          const double wgt = (u == 0 || v == 0 || u + v == nn) ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+          const double wgt = con[b] ? 0.0 : (u == 0 || v == 0 || u + v == nn) ? 0.5 : 1.0;
+          const double d = double(ref[b]) - double(dec[b]);
           num += wgt * d * d;
           den += wgt;
         }
@@ -341,14 +351,22 @@ class MeshCompressor {
     }
     std::sort(rest.begin(), rest.end());
     if (last) {
-      for (const uint32_t t : rest) {  // the last resort: keep it, and count what it misses
-        try_format(t, f);
+      for (const uint32_t t : rest) {
+        // The last resort: the first allowed format that reproduces the constrained vertices
+        // (lvl3 always does), else the last one; counted as gate failures / mismatches.
+        BlockFormat chosen = f;
+        for (uint32_t k = 0; k < order_.count; ++k)
+          if (try_format_constraints(t, order_.order[k])) {
+            chosen = order_.order[k];
+            break;
+          }
+        try_format_constraints(t, chosen);
         const uint16_t* w = work_.data() + start_[t];
         const uint16_t* dec = decoded_.data() + start_[t];
         const uint8_t* con = constrained_.data() + start_[t];
         for (uint32_t i = 0; i < vertex_count(level(t)); ++i) r.edge_mismatches += con[i] && dec[i] != w[i];
-        r.gate_failures += !gate(t, f, dec);
-        commit(t, f);
+        r.gate_failures += !gate(t, chosen, dec);
+        commit(t, chosen);
         propagate(t);
       }
       rest.clear();

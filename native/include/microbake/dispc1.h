@@ -81,7 +81,7 @@ struct MeshInput {
 
 struct CompressOptions {
   float min_psnr;              // per block, 10 log10(2048^2 / MSE), block-edge vertices weighted 1/2; <= 0: off
-  uint32_t max_error;          // > 0: every vertex within this |error| (replaces the PSNR gate)
+  int32_t max_error;           // >= 0: every vertex within this |error| (replaces the PSNR gate); < 0: off
   uint32_t formats;            // bit f set: BlockFormat f allowed (0 -> all three)
   uint32_t lossless_boundary;  // 1: mesh-boundary edges decode exactly (all edge vertices);
                                // 2: only their even vertices (NVIDIA's requireLosslessMeshEdges)

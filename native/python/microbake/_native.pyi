@@ -43,3 +43,48 @@ def bary_property_table(
 def bary_serialize(
     properties: list[tuple[tuple[int, int, int, int], npt.NDArray[np.uint8], int, npt.NDArray[np.uint8]]],
 ) -> bytes: ...
+
+# ---- DispC1 ----
+def dispc1_decode_block(format: int, block: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint16]: ...
+def dispc1_encode_block(
+    format: int, level: int, ref: npt.NDArray[np.uint16], strategy: int
+) -> tuple[bytes, npt.NDArray[np.uint16], int]: ...
+def dispc1_decode_triangle(
+    format: int, level: int, data: npt.NDArray[np.uint8], layout: int
+) -> npt.NDArray[np.uint16]: ...
+def dispc1_encode_triangle(
+    format: int, level: int, ref: npt.NDArray[np.uint16], layout: int, strategy: int
+) -> tuple[bytes, npt.NDArray[np.uint16], int]: ...
+
+# (data, byte_offsets, block_formats, min_max (T, 2), decoded, histogram [(count, level, format)],
+#  edge_mismatches, gate_failures)
+def dispc1_compress_mesh(
+    indices: npt.NDArray[np.uint32],
+    levels: npt.NDArray[np.uint8],
+    values: npt.NDArray[np.uint16],
+    value_offsets: npt.NDArray[np.uint64] | None,
+    layout: int,
+    min_psnr: float,
+    max_error: int,
+    formats: int,
+    lossless_boundary: int,
+    threads: int,
+    strategy: int,
+) -> tuple[
+    bytes,
+    npt.NDArray[np.uint32],
+    npt.NDArray[np.uint16],
+    npt.NDArray[np.uint16],
+    npt.NDArray[np.uint16],
+    list[tuple[int, int, int]],
+    int,
+    int,
+]: ...
+def dispc1_decompress_mesh(
+    levels: npt.NDArray[np.uint8],
+    data: npt.NDArray[np.uint8],
+    byte_offsets: npt.NDArray[np.uint32],
+    block_formats: npt.NDArray[np.uint16],
+    layout: int,
+    threads: int,
+) -> npt.NDArray[np.uint16]: ...

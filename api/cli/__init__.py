@@ -9,6 +9,7 @@ from __future__ import annotations
 import typer
 
 from microbake.api.cli._bary import bary_app
+from microbake.api.cli._dmm import dmm_app
 
 __all__ = ["app", "main"]
 
@@ -20,6 +21,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(bary_app, name="bary")
+app.add_typer(dmm_app, name="dmm")
 
 
 def main() -> None:

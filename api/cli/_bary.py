@@ -10,24 +10,10 @@ from typing import Annotated, Any
 import typer
 
 from microbake import bary
+from microbake.api.cli._common import EXIT_INVALID, EXIT_OK, EXIT_UNREADABLE
+from microbake.api.cli._common import read_reason as _read
 
 bary_app = typer.Typer(help="Inspect and validate .bary files.", no_args_is_help=True)
-
-EXIT_OK, EXIT_INVALID, EXIT_UNREADABLE = 0, 1, 2
-
-
-def _read(path: Path) -> bytes | str:
-    """The file's bytes, or a one-line reason it cannot be read."""
-    try:
-        return path.read_bytes()
-    except IsADirectoryError:
-        return "is a directory"
-    except FileNotFoundError:
-        return "no such file"
-    except PermissionError:
-        return "permission denied"
-    except OSError as e:
-        return e.strerror or str(e)
 
 
 def _where(p: bary.Problem) -> str:

@@ -239,7 +239,8 @@ def stats(
         "bytes_per_micro_triangle": compressed_bytes / microtris if microtris else 0.0,
         "uncompressed_16bit_bytes": uncompressed,
         "ratio_vs_16bit": uncompressed / compressed_bytes if compressed_bytes else 0.0,
-        "psnr": 10 * math.log10(2048**2 / mse) if mse > 0 else math.inf,
+        "psnr": 10 * math.log10(2048**2 / mse) if mse > 0 else None,  # None: lossless
+        "lossless": mse == 0,
         "rmse": math.sqrt(mse),
         "max_error": int(np.abs(err).max()) if err.size else 0,
         "histogram": [

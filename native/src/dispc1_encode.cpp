@@ -27,6 +27,29 @@ struct BitWriter {
   }
 };
 
+// Appends fields in stream order (the corrections of a block are contiguous: anchors, then
+// each level's vertices in bird order). The buffer must be zeroed; flush() before reading.
+struct StreamWriter {
+  uint8_t* out;  // at least 4 bytes of slack past the last field
+  uint64_t acc = 0;
+  uint32_t bits = 0, byte = 0;
+  void put(uint32_t width, uint32_t value) {
+    acc |= uint64_t(value & ((1u << width) - 1)) << bits;
+    bits += width;
+    if (bits >= 32) {
+      const uint32_t low = uint32_t(acc);
+      std::memcpy(out + byte, &low, 4);
+      byte += 4;
+      acc >>= 32;
+      bits -= 32;
+    }
+  }
+  void flush() {
+    const uint32_t low = uint32_t(acc);
+    std::memcpy(out + byte, &low, 4);
+  }
+};
+
 struct Choice {
   int32_t c;
   uint32_t value;
@@ -41,6 +64,20 @@ inline int64_t floor_div(int64_t a, int64_t b) {
 // closest to ref in plain integer distance; ties go to the lower c.
 inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) {
   const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
+  if (n + s <= 11) {
+    // Fast path. The reachable values p + c 2^s span at most 2048, so ref has one image
+    // p + d within reach (d = ref - p wrapped to [-1024, 1024)). When both neighbours of d on
+    // the 2^s grid are in range and do not wrap, nothing else comes closer: a wrapped value
+    // lies at least d + 1024 + 2^s away from ref.
+    const int32_t d = int32_t((ref - p + 1024u) & 2047u) - 1024;
+    const int32_t c0 = d >> s, c1 = c0 + 1;
+    const int32_t x0 = int32_t(p) + (c0 << s), x1 = int32_t(p) + (c1 << s);
+    if (d > -1024 && c0 >= lo && c1 <= hi && x0 >= 0 && x1 <= 2047) [[likely]] {
+      const uint32_t e0 = uint32_t(int32_t(ref) - x0), e1 = uint32_t(x1 - int32_t(ref));
+      const bool up = e1 < e0;  // ties to the lower correction
+      return Choice{up ? c1 : c0, uint32_t(up ? x1 : x0), up ? e1 : e0};
+    }
+  }
   Choice best{lo, 0, UINT32_MAX};
   auto consider = [&](int64_t c) {
     if (c < lo || c > hi) return;
@@ -67,22 +104,28 @@ inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) 
   return best;
 }
 
+constexpr uint32_t kTrials = 2;  // shifts tried per type by the optimized rule
+
 // Encodes levels 0..level of one block into w.buf (zeroed by the caller); returns the sum of
 // squared errors. *diverged (optimized only) is set when a shift differs from the reference.
 uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool optimized, BitWriter& w,
                        uint16_t* dec, bool* diverged) {
   uint64_t sse = 0;
+  StreamWriter sw{w.buf};
   for (uint32_t i = 0; i < 3; ++i) {
     dec[i] = ref[i];
-    w.put(11 * i, 11, ref[i]);
+    sw.put(11, ref[i]);
   }
   uint32_t pred[kMaxBlockValues];
+  uint32_t shifts[6][4] = {};
+  Choice tried[kTrials][kMaxBlockValues];
   for (uint32_t l = 1; l <= level; ++l) {
     const uint32_t first = vertex_count(l - 1), last = vertex_count(l);
     const uint32_t n = fc.width[l];
     const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
     for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(dec[fc.v[i].a]) + dec[fc.v[i].b] + 1) >> 1;
-    uint32_t shift[4] = {0, 0, 0, 0};
+    uint32_t shift[4] = {0, 0, 0, 0}, pick[4] = {0, 0, 0, 0};
+    bool have_trials = false;
     if (fc.shift_width[l]) {
       const uint32_t max_shift = (1u << fc.shift_width[l]) - 1;
       int32_t dmin[4] = {INT_MAX, INT_MAX, INT_MAX, INT_MAX}, dmax[4] = {INT_MIN, INT_MIN, INT_MIN, INT_MIN};
@@ -97,33 +140,42 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
         while (s < max_shift && !((dmax[t] >> s) <= hi && (dmin[t] >> s) >= lo)) ++s;
         shift[t] = s;
       }
-      if (optimized) {
-        uint64_t trial[4][4] = {};  // [type][reference shift - o]
+      if (optimized && (shift[0] | shift[1] | shift[2] | shift[3])) {
+        // Each type's shift, from the reference one down by up to kTrials - 1, by least
+        // squared error at this level; the choices are kept for the write below.
+        uint64_t trial[4][kTrials] = {};
         for (uint32_t i = first; i < last; ++i) {
           const uint32_t t = fc.v[i].type;
-          for (uint32_t o = 0; o < 4 && o <= shift[t]; ++o) {
-            const uint32_t e = best_correction(pred[i], ref[i], shift[t] - o, n).err;
-            trial[t][o] += uint64_t(e) * e;
+          for (uint32_t o = 0; o < kTrials && o <= shift[t]; ++o) {
+            const Choice ch = best_correction(pred[i], ref[i], shift[t] - o, n);
+            tried[o][i] = ch;
+            trial[t][o] += uint64_t(ch.err) * ch.err;
           }
         }
         for (uint32_t t = 0; t < 4; ++t) {
           uint32_t best = 0;
-          for (uint32_t o = 1; o < 4 && o <= shift[t]; ++o)
+          for (uint32_t o = 1; o < kTrials && o <= shift[t]; ++o)
             if (trial[t][o] < trial[t][best]) best = o;
           if (best) *diverged = true;
+          pick[t] = best;
           shift[t] -= best;
         }
+        have_trials = true;
       }
-      for (uint32_t t = 0; t < 4; ++t) w.put(fc.shift_bit[l][t], fc.shift_width[l], shift[t]);
+      for (uint32_t t = 0; t < 4; ++t) shifts[l][t] = shift[t];
     }
     for (uint32_t i = first; i < last; ++i) {
       const detail::VertexCode& c = fc.v[i];
-      const Choice ch = best_correction(pred[i], ref[i], shift[c.type], n);
-      w.put(c.bit, n, uint32_t(ch.c));
+      const Choice ch = have_trials ? tried[pick[c.type]][i] : best_correction(pred[i], ref[i], shift[c.type], n);
+      sw.put(n, uint32_t(ch.c));
       dec[i] = uint16_t(ch.value);
       sse += uint64_t(ch.err) * ch.err;
     }
   }
+  sw.flush();
+  for (uint32_t l = 1; l <= level; ++l)  // shift fields: the last 64 bits, after the stream
+    if (fc.shift_width[l])
+      for (uint32_t t = 0; t < 4; ++t) w.put(fc.shift_bit[l][t], fc.shift_width[l], shifts[l][t]);
   return sse;
 }
 

@@ -39,15 +39,9 @@ void parallel_for(uint32_t count, uint32_t threads, Fn&& fn) {
   for (auto& t : pool) t.join();
 }
 
-// Bird indices of the N+1 vertices of edge e of a level-L triangle, from its first corner
-// (edge 0 W->U, 1 U->V, 2 V->W).
-void edge_vertices(uint32_t level, uint32_t e, uint16_t* out) {
-  const uint32_t n = 1u << level;
-  for (uint32_t i = 0; i <= n; ++i) {
-    const uint32_t u = e == 0 ? i : e == 1 ? n - i : 0;
-    const uint32_t v = e == 0 ? 0 : e == 1 ? i : n - i;
-    out[i] = uint16_t(bird_vertex_index(u, v, level));
-  }
+// Bird indices of the N+1 vertices of edge e of a level-L triangle, from its first corner.
+inline const uint16_t* edge_vertices(uint32_t level, uint32_t e) {
+  return detail::kEdges[level].vertex[e];
 }
 
 struct Neighbour {
@@ -85,6 +79,7 @@ class MeshCompressor {
     const uint32_t allowed = (opt_.formats & 0xE) ? (opt_.formats & 0xE) : 0xE;
     for (uint32_t t = 0; t < t_; ++t)
       if (in_.levels[t] > kMaxLevel) return r.status = MeshStatus::BadLevel, r;
+    mse_limit_ = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
     load_inputs();
     for (uint64_t i = 0; i < work_.size(); ++i)
       if (work_[i] > 2047) return r.status = MeshStatus::BadValue, r;
@@ -187,16 +182,16 @@ class MeshCompressor {
     }
   }
   std::vector<uint8_t> boundary_;
-  Formats order_{};  // of the level being coded
+  Formats order_{};       // of the level being coded
+  double mse_limit_ = 0;  // the PSNR gate as a weighted-MSE bound
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
   void copy_edge(uint32_t t, const Neighbour& nb, const std::vector<uint16_t>& src, bool constrain) {
     const uint32_t lt = level(t), ln = level(nb.tri);
     if (ln != lt && ln != lt + 1) return;
-    uint16_t mine[33], theirs[33];
-    edge_vertices(lt, nb.edge, mine);
-    edge_vertices(ln, nb.other_edge, theirs);
+    const uint16_t* mine = edge_vertices(lt, nb.edge);
+    const uint16_t* theirs = edge_vertices(ln, nb.other_edge);
     const uint32_t n = 1u << lt, scale = ln - lt, nn = 1u << ln;
     for (uint32_t i = 0; i <= n; ++i) {
       const uint32_t j = nb.reversed ? nn - (i << scale) : (i << scale);
@@ -223,11 +218,10 @@ class MeshCompressor {
   }
 
   void constrain_boundaries() {
-    uint16_t ev[33];
     for (uint32_t t = 0; t < t_; ++t)
       for (uint32_t e = 0; e < 3; ++e)
         if (boundary_[3 * t + e]) {
-          edge_vertices(level(t), e, ev);
+          const uint16_t* ev = edge_vertices(level(t), e);
           // 1: every edge vertex; 2: the even ones only (NVIDIA's requireLosslessMeshEdges)
           const uint32_t step = opt_.lossless_boundary == 2 ? 2 : 1;
           for (uint32_t i = 0; i <= (1u << level(t)); i += step) constrained_[start_[t] + ev[i]] = 1;
@@ -264,7 +258,7 @@ class MeshCompressor {
       return true;
     }
     if (!(opt_.min_psnr > 0)) return true;
-    const double limit = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
+    const double limit = mse_limit_;
     const detail::FormatCode& fc = detail::format_code(f);
     auto block_ok = [&](const uint16_t* map, uint32_t count) {
       double num = 0, den = 0;
@@ -276,18 +270,14 @@ class MeshCompressor {
       }
       return num <= limit * den;
     };
-    if (lv <= fc.level) {
-      // one block; its edge flags at level lv are the base triangle's edges
+    if (lv <= fc.level) {  // one block: its boundary at level lv is the base triangle's
+      const uint8_t* on_edge = detail::kEdges[lv].on_edge;
       double num = 0, den = 0;
-      const uint32_t nn = 1u << lv;
-      for (uint32_t u = 0; u <= nn; ++u)
-        for (uint32_t v = 0; u + v <= nn; ++v) {
-          const uint32_t b = bird_vertex_index(u, v, lv);
-          const double wgt = con[b] ? 0.0 : (u == 0 || v == 0 || u + v == nn) ? 0.5 : 1.0;
-          const double d = double(ref[b]) - double(dec[b]);
-          num += wgt * d * d;
-          den += wgt;
-        }
+      for (uint32_t b = 0; b < n; ++b) {
+        const double wgt = con[b] ? 0.0 : on_edge[b] ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+        num += wgt * d * d;
+        den += wgt;
+      }
       return num <= limit * den;
     }
     const detail::SplitMap& m = *detail::split_map(lv, fc.level);
@@ -307,9 +297,8 @@ class MeshCompressor {
   }
 
   bool edges_agree(uint32_t t, const Neighbour& nb) const {
-    uint16_t mine[33], theirs[33];
-    edge_vertices(level(t), nb.edge, mine);
-    edge_vertices(level(nb.tri), nb.other_edge, theirs);
+    const uint16_t* mine = edge_vertices(level(t), nb.edge);
+    const uint16_t* theirs = edge_vertices(level(nb.tri), nb.other_edge);
     const uint32_t n = 1u << level(t);
     for (uint32_t i = 0; i <= n; ++i) {
       const uint32_t j = nb.reversed ? n - i : i;

@@ -118,6 +118,27 @@ constexpr LevelOrder make_order(uint32_t level) {
 inline constexpr LevelOrder kOrders[6] = {make_order(0), make_order(1), make_order(2),
                                           make_order(3), make_order(4), make_order(5)};
 
+// Per level 0..5: the bird indices of each edge's N+1 vertices from its first corner (edge 0
+// W->U, 1 U->V, 2 V->W), and which bird slots lie on the triangle's boundary.
+struct LevelEdges {
+  uint16_t vertex[3][33];
+  uint8_t on_edge[kMaxBlockValues];
+};
+constexpr LevelEdges make_edges(uint32_t level) {
+  LevelEdges e{};
+  const uint32_t n = 1u << level;
+  for (uint32_t i = 0; i <= n; ++i) {
+    e.vertex[0][i] = uint16_t(bird_vertex_index(i, 0, level));
+    e.vertex[1][i] = uint16_t(bird_vertex_index(n - i, i, level));
+    e.vertex[2][i] = uint16_t(bird_vertex_index(0, n - i, level));
+  }
+  for (uint32_t k = 0; k < 3; ++k)
+    for (uint32_t i = 0; i <= n; ++i) e.on_edge[e.vertex[k][i]] = 1;
+  return e;
+}
+inline constexpr LevelEdges kEdges[6] = {make_edges(0), make_edges(1), make_edges(2),
+                                         make_edges(3), make_edges(4), make_edges(5)};
+
 // For a base level L above the block level F: base bird index of local slot i of block k.
 struct SplitMap {
   uint32_t blocks;

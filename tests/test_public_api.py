@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from microbake import bary, grid
+from microbake import bary, dispc1, dmm, grid
 
 BARY = {
     "GROUP_DTYPE",
@@ -65,3 +65,13 @@ def test_bary_public_api() -> None:
 def test_grid_public_api() -> None:
     assert set(grid.__all__) == GRID
     assert all(hasattr(grid, name) for name in grid.__all__)
+
+
+def test_dispc1_and_dmm_public_api() -> None:
+    assert set(dispc1.__all__) == {
+        "BlockFormat", "CompressedMesh", "DispC1Error", "block_bytes", "block_count", "block_level",
+        "compress_mesh", "decode_block", "decode_triangle", "decompress_mesh", "encode_block", "encode_triangle",
+        "parse_formats", "stats", "triangle_bytes",
+    }  # fmt: skip
+    assert set(dmm.__all__) == {"DmmError", "compress_bary", "decompress_bary", "read_obj_triangles"}
+    assert all(hasattr(dispc1, n) for n in dispc1.__all__) and all(hasattr(dmm, n) for n in dmm.__all__)

@@ -28,12 +28,11 @@ struct BitWriter {
 };
 
 // Appends fields in stream order (the corrections of a block are contiguous: anchors, then
-// each level's vertices in bird order). The buffer must be zeroed; flush() before reading.
+// each level's vertices in bird order) into a zeroed buffer with 4 bytes of slack.
 struct StreamWriter {
-  uint8_t* out;  // at least 4 bytes of slack past the last field
   uint64_t acc = 0;
   uint32_t bits = 0, byte = 0;
-  void put(uint32_t width, uint32_t value) {
+  void put(uint8_t* out, uint32_t width, uint32_t value) {
     acc |= uint64_t(value & ((1u << width) - 1)) << bits;
     bits += width;
     if (bits >= 32) {
@@ -44,7 +43,7 @@ struct StreamWriter {
       bits -= 32;
     }
   }
-  void flush() {
+  void flush(uint8_t* out) const {
     const uint32_t low = uint32_t(acc);
     std::memcpy(out + byte, &low, 4);
   }
@@ -64,6 +63,20 @@ inline int64_t floor_div(int64_t a, int64_t b) {
 // closest to ref in plain integer distance; ties go to the lower c.
 inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) {
   const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
+  if (n <= 2) {
+    // 2 or 4 candidates: try them all without branches (the fast path's range test would be
+    // a coin flip here), ascending, so ties keep the lower correction.
+    Choice best{lo, 0, UINT32_MAX};
+    for (int32_t c = lo; c <= hi; ++c) {
+      const uint32_t value = (p + (uint32_t(c) << s)) & 2047u;
+      const uint32_t err = uint32_t(std::abs(int32_t(ref) - int32_t(value)));
+      const bool better = err < best.err;
+      best.c = better ? c : best.c;
+      best.value = better ? value : best.value;
+      best.err = better ? err : best.err;
+    }
+    return best;
+  }
   if (n + s <= 11) {
     // Fast path. The reachable values p + c 2^s span at most 2048, so ref has one image
     // p + d within reach (d = ref - p wrapped to [-1024, 1024)). When both neighbours of d on
@@ -88,7 +101,7 @@ inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) 
   if (n <= 4 || s >= 11) {
     for (int32_t c = lo; c <= hi; ++c) consider(c);
     return best;
-  }
+  }  // (n <= 2 never gets here)
   // p + c 2^s spans less than [-2048, 4096): |error| is V-shaped between the wrap points,
   // so its minimum is next to a target ref + 2048k or at a wrap point or a range end.
   const int64_t step = int64_t(1) << s;
@@ -106,82 +119,135 @@ inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) 
 
 constexpr uint32_t kTrials = 2;  // shifts tried per type by the optimized rule
 
-// Encodes levels 0..level of one block into w.buf (zeroed by the caller); returns the sum of
-// squared errors. *diverged (optimized only) is set when a shift differs from the reference.
-uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool optimized, BitWriter& w,
-                       uint16_t* dec, bool* diverged) {
+// Everything an encoding has fixed after some levels; copyable, so the optimized rule can
+// hand the reference rule its state at the first level where they part.
+struct LevelState {
+  BitWriter w;
+  StreamWriter sw;
   uint64_t sse = 0;
-  StreamWriter sw{w.buf};
-  for (uint32_t i = 0; i < 3; ++i) {
-    dec[i] = ref[i];
-    sw.put(11, ref[i]);
-  }
-  uint32_t pred[kMaxBlockValues];
   uint32_t shifts[6][4] = {};
+  uint16_t dec[kMaxBlockValues];
+};
+
+// Writes level l's corrections from `choice` (per vertex) with the given shifts.
+inline void write_level(const FormatCode& fc, uint32_t l, const Choice* choice, const uint32_t* shift, LevelState& st) {
+  const uint32_t first = vertex_count(l - 1), last = vertex_count(l), n = fc.width[l];
+  for (uint32_t t = 0; t < 4; ++t) st.shifts[l][t] = shift[t];
+  for (uint32_t i = first; i < last; ++i) {
+    st.sw.put(st.w.buf, n, uint32_t(choice[i].c));
+    st.dec[i] = uint16_t(choice[i].value);
+    st.sse += uint64_t(choice[i].err) * choice[i].err;
+  }
+}
+
+// Encodes levels from..level into st (levels below `from` already in it). With `fork`
+// (optimized rule only), at the first level whose shifts depart from the reference, the
+// reference rule's state after that level is copied to *fork and *diverged set.
+void run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool optimized, LevelState& st,
+                uint32_t from, LevelState* fork, bool* diverged) {
+  uint32_t pred[kMaxBlockValues];
   Choice tried[kTrials][kMaxBlockValues];
-  for (uint32_t l = 1; l <= level; ++l) {
+  for (uint32_t l = from; l <= level; ++l) {
     const uint32_t first = vertex_count(l - 1), last = vertex_count(l);
     const uint32_t n = fc.width[l];
     const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
-    for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(dec[fc.v[i].a]) + dec[fc.v[i].b] + 1) >> 1;
-    uint32_t shift[4] = {0, 0, 0, 0}, pick[4] = {0, 0, 0, 0};
-    bool have_trials = false;
+    uint32_t shift[4] = {0, 0, 0, 0};
     if (fc.shift_width[l]) {
       const uint32_t max_shift = (1u << fc.shift_width[l]) - 1;
       int32_t dmin[4] = {INT_MAX, INT_MAX, INT_MAX, INT_MAX}, dmax[4] = {INT_MIN, INT_MIN, INT_MIN, INT_MIN};
       for (uint32_t i = first; i < last; ++i) {
+        const detail::VertexCode& c = fc.v[i];
+        pred[i] = (uint32_t(st.dec[c.a]) + st.dec[c.b] + 1) >> 1;
         const int32_t d = int32_t(((ref[i] - pred[i] + 1024u) & 2047u)) - 1024;  // exact correction, wrapped
-        const uint32_t t = fc.v[i].type;
-        dmin[t] = d < dmin[t] ? d : dmin[t];
-        dmax[t] = d > dmax[t] ? d : dmax[t];
+        dmin[c.type] = d < dmin[c.type] ? d : dmin[c.type];
+        dmax[c.type] = d > dmax[c.type] ? d : dmax[c.type];
       }
       for (uint32_t t = 0; t < 4; ++t) {
-        uint32_t s = 0;
-        while (s < max_shift && !((dmax[t] >> s) <= hi && (dmin[t] >> s) >= lo)) ++s;
-        shift[t] = s;
+        uint32_t sh = 0;
+        while (sh < max_shift && !((dmax[t] >> sh) <= hi && (dmin[t] >> sh) >= lo)) ++sh;
+        shift[t] = sh;
       }
-      if (optimized && (shift[0] | shift[1] | shift[2] | shift[3])) {
-        // Each type's shift, from the reference one down by up to kTrials - 1, by least
-        // squared error at this level; the choices are kept for the write below.
-        uint64_t trial[4][kTrials] = {};
-        for (uint32_t i = first; i < last; ++i) {
-          const uint32_t t = fc.v[i].type;
-          for (uint32_t o = 0; o < kTrials && o <= shift[t]; ++o) {
-            const Choice ch = best_correction(pred[i], ref[i], shift[t] - o, n);
-            tried[o][i] = ch;
-            trial[t][o] += uint64_t(ch.err) * ch.err;
-          }
-        }
-        for (uint32_t t = 0; t < 4; ++t) {
-          uint32_t best = 0;
-          for (uint32_t o = 1; o < kTrials && o <= shift[t]; ++o)
-            if (trial[t][o] < trial[t][best]) best = o;
-          if (best) *diverged = true;
-          pick[t] = best;
-          shift[t] -= best;
-        }
-        have_trials = true;
-      }
-      for (uint32_t t = 0; t < 4; ++t) shifts[l][t] = shift[t];
+    } else {
+      for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(st.dec[fc.v[i].a]) + st.dec[fc.v[i].b] + 1) >> 1;
     }
+    for (uint32_t i = first; i < last; ++i) tried[0][i] = best_correction(pred[i], ref[i], shift[fc.v[i].type], n);
+    if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3])) {
+      write_level(fc, l, tried[0], shift, st);
+      continue;
+    }
+    // Each type's shift: the reference one or one less, whichever has the least squared
+    // error at this level.
+    uint64_t trial[4][kTrials] = {};
     for (uint32_t i = first; i < last; ++i) {
-      const detail::VertexCode& c = fc.v[i];
-      const Choice ch = have_trials ? tried[pick[c.type]][i] : best_correction(pred[i], ref[i], shift[c.type], n);
-      sw.put(n, uint32_t(ch.c));
-      dec[i] = uint16_t(ch.value);
-      sse += uint64_t(ch.err) * ch.err;
+      const uint32_t t = fc.v[i].type;
+      trial[t][0] += uint64_t(tried[0][i].err) * tried[0][i].err;
+      if (shift[t] >= 1) {
+        tried[1][i] = best_correction(pred[i], ref[i], shift[t] - 1, n);
+        trial[t][1] += uint64_t(tried[1][i].err) * tried[1][i].err;
+      }
     }
+    uint32_t chosen[4], pick[4];
+    bool departs = false;
+    for (uint32_t t = 0; t < 4; ++t) {
+      pick[t] = shift[t] >= 1 && trial[t][1] < trial[t][0];
+      chosen[t] = shift[t] - pick[t];
+      departs = departs || pick[t];
+    }
+    if (departs && fork && !*diverged) {
+      *fork = st;
+      write_level(fc, l, tried[0], shift, *fork);
+      fork->shifts[0][0] = l;  // where the reference goes on (level 0 has no shift fields)
+    }
+    *diverged = *diverged || departs;
+    Choice* mixed = tried[0];
+    if (departs)
+      for (uint32_t i = first; i < last; ++i)
+        if (pick[fc.v[i].type]) mixed[i] = tried[1][i];
+    write_level(fc, l, mixed, chosen, st);
   }
-  sw.flush();
+}
+
+void finish(const FormatCode& fc, uint32_t level, LevelState& st) {
+  st.sw.flush(st.w.buf);
   for (uint32_t l = 1; l <= level; ++l)  // shift fields: the last 64 bits, after the stream
     if (fc.shift_width[l])
-      for (uint32_t t = 0; t < 4; ++t) w.put(fc.shift_bit[l][t], fc.shift_width[l], shifts[l][t]);
-  return sse;
+      for (uint32_t t = 0; t < 4; ++t) st.w.put(fc.shift_bit[l][t], fc.shift_width[l], st.shifts[l][t]);
+}
+
+enum class Rule { Reference, Optimized, BestOfBoth };
+
+// Encodes levels 0..level of one block into w; returns the sum of squared errors.
+// Optimized: the optimized rule alone (*diverged tells whether it departed from the
+// reference). BestOfBoth: when the optimized rule departs, the reference is continued from the
+// level where they part, and the better of the two is kept (ties: the reference).
+uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w,
+                       uint16_t* dec, bool* diverged) {
+  LevelState st;
+  std::memset(st.w.buf, 0, sizeof(st.w.buf));
+  for (uint32_t i = 0; i < 3; ++i) {
+    st.dec[i] = ref[i];
+    st.sw.put(st.w.buf, 11, ref[i]);
+  }
+  LevelState fork;
+  bool parted = false;
+  run_levels(fc, level, ref, rule != Rule::Reference, st, 1, rule == Rule::BestOfBoth ? &fork : nullptr, &parted);
+  if (parted && rule == Rule::BestOfBoth) {
+    const uint32_t from = fork.shifts[0][0] + 1;
+    fork.shifts[0][0] = 0;
+    bool unused = false;
+    run_levels(fc, level, ref, false, fork, from, nullptr, &unused);
+    if (fork.sse <= st.sse) st = fork;
+  }
+  *diverged = *diverged || parted;
+  finish(fc, level, st);
+  std::memcpy(w.buf, st.w.buf, sizeof(w.buf));
+  std::memcpy(dec, st.dec, vertex_count(level) * sizeof(uint16_t));
+  return st.sse;
 }
 
 // One block by one rule into w.buf (zeroed here): lvl3 is lossless, the others predicted.
-uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool optimized, BitWriter& w,
-                     uint16_t* dec, bool* diverged) {
+uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w, uint16_t* dec,
+                     bool* diverged) {
   std::memset(w.buf, 0, sizeof(w.buf));
   if (fc.level == 3) {
     for (uint32_t i = 0; i < vertex_count(level); ++i) {
@@ -190,15 +256,15 @@ uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, 
     }
     return 0;
   }
-  return encode_levels(fc, level, ref, optimized, w, dec, diverged);
+  return encode_levels(fc, level, ref, rule, w, dec, diverged);
 }
 
 // Encodes a whole base triangle (bird order in and out) by one rule.
-uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, bool optimized, uint8_t* data,
-                    uint16_t* out, bool* diverged) {
+uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, Rule rule, uint8_t* data, uint16_t* out,
+                    bool* diverged) {
   BitWriter w;
   if (level <= fc.level) {
-    const uint64_t sse = encode_rule(fc, level, bird, optimized, w, out, diverged);
+    const uint64_t sse = encode_rule(fc, level, bird, rule, w, out, diverged);
     std::memcpy(data, w.buf, fc.bytes);
     return sse;
   }
@@ -207,7 +273,7 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
   uint64_t sse = 0;
   for (uint32_t k = 0; k < m.blocks; ++k) {
     for (uint32_t i = 0; i < m.per_block; ++i) local[i] = bird[m.base[k][i]];
-    sse += encode_rule(fc, fc.level, local, optimized, w, dec, diverged);
+    sse += encode_rule(fc, fc.level, local, rule, w, dec, diverged);
     std::memcpy(data + size_t(k) * fc.bytes, w.buf, fc.bytes);
     for (uint32_t i = 0; i < m.per_block; ++i) out[m.base[k][i]] = dec[i];
   }
@@ -220,12 +286,14 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
 uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* bird, Strategy strategy, uint8_t* data,
                          uint16_t* out) {
   bool diverged = false;
-  const uint64_t sse = encode_all(fc, level, bird, strategy == Strategy::Optimized, data, out, &diverged);
+  if (strategy == Strategy::Reference) return encode_all(fc, level, bird, Rule::Reference, data, out, &diverged);
+  if (level <= fc.level) return encode_all(fc, level, bird, Rule::BestOfBoth, data, out, &diverged);  // one block
+  // Several blocks: one rule for all of them, so sibling blocks decode shared edges alike.
+  const uint64_t sse = encode_all(fc, level, bird, Rule::Optimized, data, out, &diverged);
   if (!diverged) return sse;
   uint8_t data_ref[16 * 128];
   uint16_t out_ref[kMaxBlockValues];
-  bool unused = false;
-  const uint64_t sse_ref = encode_all(fc, level, bird, false, data_ref, out_ref, &unused);
+  const uint64_t sse_ref = encode_all(fc, level, bird, Rule::Reference, data_ref, out_ref, &diverged);
   if (sse_ref > sse) return sse;
   std::memcpy(data, data_ref, size_t(block_count(BlockFormat(fc.level - 2), level)) * fc.bytes);
   std::memcpy(out, out_ref, vertex_count(level) * sizeof(uint16_t));

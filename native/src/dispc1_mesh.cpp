@@ -27,9 +27,12 @@ void parallel_for(uint32_t count, uint32_t threads, Fn&& fn) {
     for (uint32_t i = 0; i < count; ++i) fn(i);
     return;
   }
+  // Chunks of consecutive items keep the shared counter and the output cache lines quiet.
+  const uint32_t chunk = std::max<uint32_t>(1, std::min<uint32_t>(64, count / (threads * 8)));
   std::atomic<uint32_t> next{0};
   auto work = [&] {
-    for (uint32_t i; (i = next.fetch_add(1, std::memory_order_relaxed)) < count;) fn(i);
+    for (uint32_t b; (b = next.fetch_add(chunk, std::memory_order_relaxed)) < count;)
+      for (uint32_t i = b, e = std::min(count, b + chunk); i < e; ++i) fn(i);
   };
   std::vector<std::thread> pool;
   const uint32_t extra = std::min(threads, count) - 1;
@@ -260,25 +263,26 @@ class MeshCompressor {
     if (!(opt_.min_psnr > 0)) return true;
     const double limit = mse_limit_;
     const detail::FormatCode& fc = detail::format_code(f);
+    // weights doubled to stay integral: interior 2, block edge 1, constrained 0
     auto block_ok = [&](const uint16_t* map, uint32_t count) {
-      double num = 0, den = 0;
+      int64_t num = 0, den = 0;
       for (uint32_t i = 0; i < count; ++i) {
         const uint32_t b = map[i];
-        const double wgt = con[b] ? 0.0 : fc.v[i].edge ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+        const int64_t wgt = con[b] ? 0 : fc.v[i].edge ? 1 : 2, d = int64_t(ref[b]) - int64_t(dec[b]);
         num += wgt * d * d;
         den += wgt;
       }
-      return num <= limit * den;
+      return double(num) <= limit * double(den);
     };
     if (lv <= fc.level) {  // one block: its boundary at level lv is the base triangle's
       const uint8_t* on_edge = detail::kEdges[lv].on_edge;
-      double num = 0, den = 0;
+      int64_t num = 0, den = 0;
       for (uint32_t b = 0; b < n; ++b) {
-        const double wgt = con[b] ? 0.0 : on_edge[b] ? 0.5 : 1.0, d = double(ref[b]) - double(dec[b]);
+        const int64_t wgt = con[b] ? 0 : on_edge[b] ? 1 : 2, d = int64_t(ref[b]) - int64_t(dec[b]);
         num += wgt * d * d;
         den += wgt;
       }
-      return num <= limit * den;
+      return double(num) <= limit * double(den);
     }
     const detail::SplitMap& m = *detail::split_map(lv, fc.level);
     for (uint32_t k = 0; k < m.blocks; ++k)

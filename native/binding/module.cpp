@@ -6,6 +6,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <cstring>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -57,6 +58,23 @@ nb::ndarray<nb::numpy, T> owned_array(std::vector<T>&& v, std::initializer_list<
   nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
   return nb::ndarray<nb::numpy, T>(heap->data(), shape, owner);
 }
+
+// An uninitialised array for outputs the core writes in full (no zeroing pass, no page
+// faults for bytes never touched).
+template <class T>
+struct RawArray {
+  T* data;
+  size_t size;
+  explicit RawArray(size_t n) : data(new T[n]), size(n) {}
+  RawArray(const RawArray&) = delete;
+  ~RawArray() { delete[] data; }
+  nb::ndarray<nb::numpy, T> release(std::initializer_list<size_t> shape) {
+    T* p = data;
+    data = nullptr;
+    nb::capsule owner(p, [](void* q) noexcept { delete[] static_cast<T*>(q); });
+    return nb::ndarray<nb::numpy, T>(p, shape, owner);
+  }
+};
 
 nb::tuple triangle_tuple(const mb::MicroTriangle& t) {
   return nb::make_tuple(t.w.u, t.w.v, t.u.u, t.u.v, t.v.u, t.v.v, t.flipped);
@@ -433,11 +451,13 @@ NB_MODULE(_native, m) {
           throw nb::value_error("lossless_boundary is 0 (off), 1 (all edge vertices) or 2 (even)");
         dispc1::CompressOptions opt{min_psnr,          max_error, formats,
                                     lossless_boundary, threads,   dispc1::Strategy(strategy)};
-        std::vector<uint8_t> data(dispc1::compressed_bound(levels.data(), uint32_t(t), formats));
-        std::vector<uint32_t> byte_offsets(t);
-        std::vector<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
-        dispc1::MeshOutput out{data.data(),          data.size(),    byte_offsets.data(),
-                               block_formats.data(), min_max.data(), decoded.data()};
+        const uint64_t bound = dispc1::compressed_bound(levels.data(), uint32_t(t), formats);
+        RawArray<uint8_t> data(bound);
+        RawArray<uint32_t> byte_offsets(t);
+        RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
+        if (offsets || values.shape(0) != needed)  // values outside every triangle pass through
+          std::memcpy(decoded.data, values.data(), values.shape(0) * sizeof(uint16_t));
+        dispc1::MeshOutput out{data.data, bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};
         std::vector<uint32_t> conflicts(2 * 64);
         dispc1::MeshResult r;
         {
@@ -457,10 +477,9 @@ NB_MODULE(_native, m) {
         for (uint32_t l = 0; l <= dispc1::kMaxLevel; ++l)
           for (uint32_t f = 1; f <= 3; ++f)
             if (r.histogram[l][f]) hist.append(nb::make_tuple(r.histogram[l][f], l, f));
-        const size_t nd = decoded.size();
-        return nb::make_tuple(nb::bytes(data.data(), r.data_size), owned_array(std::move(byte_offsets), {t}),
-                              owned_array(std::move(block_formats), {t}), owned_array(std::move(min_max), {t, 2}),
-                              owned_array(std::move(decoded), {nd}), hist, r.edge_mismatches, r.gate_failures);
+        const size_t nd = decoded.size;
+        return nb::make_tuple(nb::bytes(data.data, r.data_size), byte_offsets.release({t}), block_formats.release({t}),
+                              min_max.release({t, 2}), decoded.release({nd}), hist, r.edge_mismatches, r.gate_failures);
       },
       "indices"_a, "levels"_a, "values"_a, "value_offsets"_a.none(), "layout"_a, "min_psnr"_a, "max_error"_a,
       "formats"_a, "lossless_boundary"_a, "threads"_a, "strategy"_a);

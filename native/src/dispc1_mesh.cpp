@@ -13,6 +13,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -102,8 +103,15 @@ class MeshCompressor {
 
     coded_.assign(t_, 0);
     format_.assign(t_, 0);
-    bytes_.assign(size_t(t_) * 1024, 0);
-    decoded_.assign(work_.size(), 0);
+    scratch_at_.resize(t_ + 1);
+    for (uint32_t t = 0; t < t_; ++t) {
+      uint32_t largest = 0;
+      for (uint32_t b = 1; b <= 3; ++b)
+        if (allowed & (1u << b)) largest = std::max(largest, triangle_bytes(BlockFormat(b), level(t)));
+      scratch_at_[t + 1] = scratch_at_[t] + largest;
+    }
+    bytes_.reset(new uint8_t[scratch_at_[t_]]);  // written before read: no zeroing
+    decoded_.reset(new uint16_t[work_.size()]);
     for (uint32_t level = 0; level <= kMaxLevel; ++level) {
       std::vector<uint32_t> pending;
       for (uint32_t t = 0; t < t_; ++t)
@@ -121,14 +129,15 @@ class MeshCompressor {
   const CompressOptions& opt_;
   const MeshOutput& out_;
   uint32_t t_;
-  std::vector<uint64_t> start_;       // per triangle: first value in work_ / decoded_
-  std::vector<uint16_t> original_;    // the input, bird order
-  std::vector<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
-  std::vector<uint8_t> constrained_;  // per value: must decode exactly to work_
-  std::vector<uint16_t> decoded_;
+  std::vector<uint64_t> start_;           // per triangle: first value in work_ / decoded_
+  std::unique_ptr<uint16_t[]> original_;  // the input, bird order
+  std::vector<uint16_t> work_;            // what gets encoded: input with neighbours' decoded edges
+  std::vector<uint8_t> constrained_;      // per value: must decode exactly to work_
+  std::unique_ptr<uint16_t[]> decoded_;
   std::vector<std::vector<Neighbour>> adj_;
   std::vector<uint8_t> coded_, format_;
-  std::vector<uint8_t> bytes_;  // 1024 bytes per triangle (the largest triangle)
+  std::unique_ptr<uint8_t[]> bytes_;  // per triangle its largest allowed size, at scratch_at_
+  std::vector<uint64_t> scratch_at_;
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
 
@@ -137,21 +146,19 @@ class MeshCompressor {
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    original_.resize(total);
-    uint64_t packed = 0;
-    for (uint32_t t = 0; t < t_; ++t) {
+    original_.reset(new uint16_t[total]);
+    parallel_for(t_, opt_.threads, [&](uint32_t t) {
       const uint32_t n = vertex_count(level(t));
-      const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : packed);
-      packed += n;
-      uint16_t* dst = original_.data() + start_[t];
+      const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
+      uint16_t* dst = original_.get() + start_[t];
       if (in_.layout == Layout::BirdCurve) {
         std::memcpy(dst, src, n * sizeof(uint16_t));
       } else {
         const uint16_t* order = detail::kOrders[level(t)].bird_of_umajor;
         for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i];
       }
-    }
-    work_ = original_;
+    });
+    work_.assign(original_.get(), original_.get() + total);
     constrained_.assign(total, 0);
   }
 
@@ -190,7 +197,7 @@ class MeshCompressor {
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
-  void copy_edge(uint32_t t, const Neighbour& nb, const std::vector<uint16_t>& src, bool constrain) {
+  void copy_edge(uint32_t t, const Neighbour& nb, const uint16_t* src, bool constrain) {
     const uint32_t lt = level(t), ln = level(nb.tri);
     if (ln != lt && ln != lt + 1) return;
     const uint16_t* mine = edge_vertices(lt, nb.edge);
@@ -217,7 +224,8 @@ class MeshCompressor {
       if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
     for (uint32_t t = 0; t < t_; ++t)
       for (const Neighbour& nb : adj_[t])
-        if ((level(nb.tri) == level(t) && nb.tri > t) || level(nb.tri) == level(t) + 1) copy_edge(t, nb, work_, false);
+        if ((level(nb.tri) == level(t) && nb.tri > t) || level(nb.tri) == level(t) + 1)
+          copy_edge(t, nb, work_.data(), false);
   }
 
   void constrain_boundaries() {
@@ -236,8 +244,8 @@ class MeshCompressor {
   bool try_format_constraints(uint32_t t, BlockFormat f) {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* w = work_.data() + start_[t];
-    uint16_t* dec = decoded_.data() + start_[t];
-    encode_triangle(f, lv, w, Layout::BirdCurve, opt_.strategy, bytes_.data() + size_t(t) * 1024, dec);
+    uint16_t* dec = decoded_.get() + start_[t];
+    encode_triangle(f, lv, w, Layout::BirdCurve, opt_.strategy, bytes_.get() + scratch_at_[t], dec);
     const uint8_t* con = constrained_.data() + start_[t];
     for (uint32_t i = 0; i < n; ++i)
       if (con[i] && dec[i] != w[i]) return false;
@@ -246,14 +254,14 @@ class MeshCompressor {
 
   // ... and the quality gate holds.
   bool try_format(uint32_t t, BlockFormat f) {
-    return try_format_constraints(t, f) && gate(t, f, decoded_.data() + start_[t]);
+    return try_format_constraints(t, f) && gate(t, f, decoded_.get() + start_[t]);
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its
   // neighbours fixed, and which must decode exactly) do not count.
   bool gate(uint32_t t, BlockFormat f, const uint16_t* dec) const {
     const uint32_t lv = level(t), n = vertex_count(lv);
-    const uint16_t* ref = original_.data() + start_[t];
+    const uint16_t* ref = original_.get() + start_[t];
     const uint8_t* con = constrained_.data() + start_[t];
     if (opt_.max_error >= 0) {
       for (uint32_t i = 0; i < n; ++i)
@@ -297,7 +305,7 @@ class MeshCompressor {
 
   void propagate(uint32_t t) {
     for (const Neighbour& nb : adj_[t])
-      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_, true);
+      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_.get(), true);
   }
 
   bool edges_agree(uint32_t t, const Neighbour& nb) const {
@@ -355,7 +363,7 @@ class MeshCompressor {
           }
         try_format_constraints(t, chosen);
         const uint16_t* w = work_.data() + start_[t];
-        const uint16_t* dec = decoded_.data() + start_[t];
+        const uint16_t* dec = decoded_.get() + start_[t];
         const uint8_t* con = constrained_.data() + start_[t];
         for (uint32_t i = 0; i < vertex_count(level(t)); ++i) r.edge_mismatches += con[i] && dec[i] != w[i];
         r.gate_failures += !gate(t, chosen, dec);
@@ -381,34 +389,28 @@ class MeshCompressor {
       r.data_size = offset;
       return r;
     }
-    std::memset(out_.data, 0, offset);
-    for (uint32_t t = 0; t < t_; ++t) {
+    for (uint32_t t = 0; t < t_; ++t) ++r.histogram[level(t)][format_[t]];
+    parallel_for(t_, opt_.threads, [&](uint32_t t) {
       const BlockFormat f = BlockFormat(format_[t]);
       const uint32_t lv = level(t), n = vertex_count(lv);
-      std::memcpy(out_.data + offsets[t], bytes_.data() + size_t(t) * 1024, triangle_bytes(f, lv));
+      const uint64_t gap_from = t ? offsets[t - 1] + triangle_bytes(BlockFormat(format_[t - 1]), level(t - 1)) : 0;
+      std::memset(out_.data + gap_from, 0, offsets[t] - gap_from);  // alignment padding is zero
+      std::memcpy(out_.data + offsets[t], bytes_.get() + scratch_at_[t], triangle_bytes(f, lv));
       out_.byte_offsets[t] = uint32_t(offsets[t]);
       out_.block_formats[t] = uint16_t(f);
-      ++r.histogram[lv][uint32_t(f)];
-      const uint16_t* dec = decoded_.data() + start_[t];
+      const uint16_t* dec = decoded_.get() + start_[t];
       const auto [mn, mx] = std::minmax_element(dec, dec + n);
       out_.min_max[2 * t] = *mn;
       out_.min_max[2 * t + 1] = *mx;
-    }
-    if (out_.decoded) {
-      uint64_t packed = 0;
-      for (uint32_t t = 0; t < t_; ++t) {
-        const uint32_t lv = level(t), n = vertex_count(lv);
-        uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : packed);
-        packed += n;
-        const uint16_t* dec = decoded_.data() + start_[t];
-        if (in_.layout == Layout::BirdCurve) {
-          std::memcpy(dst, dec, n * sizeof(uint16_t));
-        } else {
-          const uint16_t* order = detail::kOrders[lv].bird_of_umajor;
-          for (uint32_t i = 0; i < n; ++i) dst[i] = dec[order[i]];
-        }
+      if (!out_.decoded) return;
+      uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
+      if (in_.layout == Layout::BirdCurve) {
+        std::memcpy(dst, dec, n * sizeof(uint16_t));
+      } else {
+        const uint16_t* order = detail::kOrders[lv].bird_of_umajor;
+        for (uint32_t i = 0; i < n; ++i) dst[i] = dec[order[i]];
       }
-    }
+    });
     r.data_size = offset;
     r.status = MeshStatus::Ok;
     return r;

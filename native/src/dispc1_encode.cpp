@@ -61,7 +61,7 @@ inline int64_t floor_div(int64_t a, int64_t b) {
 
 // The correction c in [-2^(n-1), 2^(n-1)) whose decoded value (p + c 2^s) mod 2048 is
 // closest to ref in plain integer distance; ties go to the lower c.
-inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) {
+[[gnu::always_inline]] inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) {
   const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
   if (n <= 2) {
     // 2 or 4 candidates: try them all without branches (the fast path's range test would be
@@ -133,18 +133,25 @@ struct LevelState {
 inline void write_level(const FormatCode& fc, uint32_t l, const Choice* choice, const uint32_t* shift, LevelState& st) {
   const uint32_t first = vertex_count(l - 1), last = vertex_count(l), n = fc.width[l];
   for (uint32_t t = 0; t < 4; ++t) st.shifts[l][t] = shift[t];
+  StreamWriter sw = st.sw;  // locals: the loop keeps them in registers
+  uint64_t sse = st.sse;
+  uint8_t* out = st.w.buf;
+  uint16_t* dec = st.dec;
   for (uint32_t i = first; i < last; ++i) {
-    st.sw.put(st.w.buf, n, uint32_t(choice[i].c));
-    st.dec[i] = uint16_t(choice[i].value);
-    st.sse += uint64_t(choice[i].err) * choice[i].err;
+    sw.put(out, n, uint32_t(choice[i].c));
+    dec[i] = uint16_t(choice[i].value);
+    sse += uint64_t(choice[i].err) * choice[i].err;
   }
+  st.sw = sw;
+  st.sse = sse;
 }
 
 // Encodes levels from..level into st (levels below `from` already in it). With `fork`
 // (optimized rule only), at the first level whose shifts depart from the reference, the
 // reference rule's state after that level is copied to *fork and *diverged set.
-void run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool optimized, LevelState& st,
-                uint32_t from, LevelState* fork, bool* diverged) {
+template <bool optimized>
+bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, LevelState& st, uint32_t from,
+                LevelState* fork, bool* diverged, uint64_t budget) {
   uint32_t pred[kMaxBlockValues];
   Choice tried[kTrials][kMaxBlockValues];
   for (uint32_t l = from; l <= level; ++l) {
@@ -173,6 +180,7 @@ void run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool 
     for (uint32_t i = first; i < last; ++i) tried[0][i] = best_correction(pred[i], ref[i], shift[fc.v[i].type], n);
     if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3])) {
       write_level(fc, l, tried[0], shift, st);
+      if (st.sse > budget) return true;
       continue;
     }
     // Each type's shift: the reference one or one less, whichever has the least squared
@@ -204,7 +212,9 @@ void run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, bool 
       for (uint32_t i = first; i < last; ++i)
         if (pick[fc.v[i].type]) mixed[i] = tried[1][i];
     write_level(fc, l, mixed, chosen, st);
+    if (st.sse > budget) return true;
   }
+  return false;
 }
 
 void finish(const FormatCode& fc, uint32_t level, LevelState& st) {
@@ -221,7 +231,7 @@ enum class Rule { Reference, Optimized, BestOfBoth };
 // reference). BestOfBoth: when the optimized rule departs, the reference is continued from the
 // level where they part, and the better of the two is kept (ties: the reference).
 uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w,
-                       uint16_t* dec, bool* diverged) {
+                       uint16_t* dec, bool* diverged, uint64_t budget, bool* aborted) {
   LevelState st;
   std::memset(st.w.buf, 0, sizeof(st.w.buf));
   for (uint32_t i = 0; i < 3; ++i) {
@@ -229,16 +239,21 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
     st.sw.put(st.w.buf, 11, ref[i]);
   }
   LevelState fork;
-  bool parted = false;
-  run_levels(fc, level, ref, rule != Rule::Reference, st, 1, rule == Rule::BestOfBoth ? &fork : nullptr, &parted);
+  bool parted = false, st_aborted;
+  if (rule == Rule::Reference)
+    st_aborted = run_levels<false>(fc, level, ref, st, 1, nullptr, &parted, budget);
+  else
+    st_aborted = run_levels<true>(fc, level, ref, st, 1, rule == Rule::BestOfBoth ? &fork : nullptr, &parted, budget);
   if (parted && rule == Rule::BestOfBoth) {
     const uint32_t from = fork.shifts[0][0] + 1;
     fork.shifts[0][0] = 0;
     bool unused = false;
-    run_levels(fc, level, ref, false, fork, from, nullptr, &unused);
-    if (fork.sse <= st.sse) st = fork;
+    const bool fork_aborted =
+        fork.sse > budget || run_levels<false>(fc, level, ref, fork, from, nullptr, &unused, budget);
+    if (!fork_aborted && (st_aborted || fork.sse <= st.sse)) st = fork, st_aborted = false;
   }
   *diverged = *diverged || parted;
+  if (st_aborted) return *aborted = true, st.sse;
   finish(fc, level, st);
   std::memcpy(w.buf, st.w.buf, sizeof(w.buf));
   std::memcpy(dec, st.dec, vertex_count(level) * sizeof(uint16_t));
@@ -247,7 +262,7 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
 
 // One block by one rule into w.buf (zeroed here): lvl3 is lossless, the others predicted.
 uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w, uint16_t* dec,
-                     bool* diverged) {
+                     bool* diverged, uint64_t budget, bool* aborted) {
   std::memset(w.buf, 0, sizeof(w.buf));
   if (fc.level == 3) {
     for (uint32_t i = 0; i < vertex_count(level); ++i) {
@@ -256,15 +271,15 @@ uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, 
     }
     return 0;
   }
-  return encode_levels(fc, level, ref, rule, w, dec, diverged);
+  return encode_levels(fc, level, ref, rule, w, dec, diverged, budget, aborted);
 }
 
 // Encodes a whole base triangle (bird order in and out) by one rule.
 uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, Rule rule, uint8_t* data, uint16_t* out,
-                    bool* diverged) {
+                    bool* diverged, uint64_t budget, bool* aborted) {
   BitWriter w;
   if (level <= fc.level) {
-    const uint64_t sse = encode_rule(fc, level, bird, rule, w, out, diverged);
+    const uint64_t sse = encode_rule(fc, level, bird, rule, w, out, diverged, budget, aborted);
     std::memcpy(data, w.buf, fc.bytes);
     return sse;
   }
@@ -273,7 +288,8 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
   uint64_t sse = 0;
   for (uint32_t k = 0; k < m.blocks; ++k) {
     for (uint32_t i = 0; i < m.per_block; ++i) local[i] = bird[m.base[k][i]];
-    sse += encode_rule(fc, fc.level, local, rule, w, dec, diverged);
+    sse += encode_rule(fc, fc.level, local, rule, w, dec, diverged, budget, aborted);
+    if (*aborted) return sse;
     std::memcpy(data + size_t(k) * fc.bytes, w.buf, fc.bytes);
     for (uint32_t i = 0; i < m.per_block; ++i) out[m.base[k][i]] = dec[i];
   }
@@ -284,17 +300,23 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
 // the reference too, keeping the better. All blocks of a triangle follow one rule, so
 // sibling blocks decode their shared edges alike.
 uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* bird, Strategy strategy, uint8_t* data,
-                         uint16_t* out) {
+                         uint16_t* out, uint64_t budget, bool* aborted) {
   bool diverged = false;
-  if (strategy == Strategy::Reference) return encode_all(fc, level, bird, Rule::Reference, data, out, &diverged);
-  if (level <= fc.level) return encode_all(fc, level, bird, Rule::BestOfBoth, data, out, &diverged);  // one block
+  if (strategy == Strategy::Reference)
+    return encode_all(fc, level, bird, Rule::Reference, data, out, &diverged, budget, aborted);
+  if (level <= fc.level)  // one block
+    return encode_all(fc, level, bird, Rule::BestOfBoth, data, out, &diverged, budget, aborted);
   // Several blocks: one rule for all of them, so sibling blocks decode shared edges alike.
-  const uint64_t sse = encode_all(fc, level, bird, Rule::Optimized, data, out, &diverged);
-  if (!diverged) return sse;
+  bool opt_aborted = false;
+  const uint64_t sse = encode_all(fc, level, bird, Rule::Optimized, data, out, &diverged, budget, &opt_aborted);
+  if (!diverged && !opt_aborted) return sse;
   uint8_t data_ref[16 * 128];
   uint16_t out_ref[kMaxBlockValues];
-  const uint64_t sse_ref = encode_all(fc, level, bird, Rule::Reference, data_ref, out_ref, &diverged);
-  if (sse_ref > sse) return sse;
+  bool ref_aborted = false;
+  const uint64_t sse_ref =
+      encode_all(fc, level, bird, Rule::Reference, data_ref, out_ref, &diverged, budget, &ref_aborted);
+  if (ref_aborted && opt_aborted) return *aborted = true, sse;
+  if (ref_aborted || (!opt_aborted && sse_ref > sse)) return sse;
   std::memcpy(data, data_ref, size_t(block_count(BlockFormat(fc.level - 2), level)) * fc.bytes);
   std::memcpy(out, out_ref, vertex_count(level) * sizeof(uint16_t));
   return sse_ref;
@@ -302,10 +324,19 @@ uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* b
 
 }  // namespace
 
+namespace detail {
+uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
+                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted) {
+  *aborted = false;
+  return encode_strategy(format_code(f), level, bird, strategy, data, decoded, block_budget, aborted);
+}
+}  // namespace detail
+
 uint64_t encode_block(BlockFormat f, uint32_t level, const uint16_t* ref, Strategy strategy, uint8_t* block,
                       uint16_t* decoded) {
   uint16_t dec[kMaxBlockValues];
-  const uint64_t sse = encode_strategy(detail::format_code(f), level, ref, strategy, block, dec);
+  bool aborted = false;
+  const uint64_t sse = encode_strategy(detail::format_code(f), level, ref, strategy, block, dec, UINT64_MAX, &aborted);
   if (decoded) std::memcpy(decoded, dec, vertex_count(level) * sizeof(uint16_t));
   return sse;
 }
@@ -314,13 +345,14 @@ uint64_t encode_triangle(BlockFormat f, uint32_t level, const uint16_t* ref, Lay
                          uint8_t* data, uint16_t* decoded) {
   const uint32_t count = vertex_count(level);
   const uint16_t* order = detail::kOrders[level].bird_of_umajor;
-  uint16_t bird[kMaxBlockValues], out[kMaxBlockValues];
+  uint16_t bird[kMaxBlockValues] = {}, out[kMaxBlockValues];  // (zeroed: gcc cannot see the layout fill covers it)
   if (layout == Layout::BirdCurve) {
     std::memcpy(bird, ref, count * sizeof(uint16_t));
   } else {
     for (uint32_t i = 0; i < count; ++i) bird[order[i]] = ref[i];
   }
-  const uint64_t sse = encode_strategy(detail::format_code(f), level, bird, strategy, data, out);
+  bool aborted = false;
+  const uint64_t sse = encode_strategy(detail::format_code(f), level, bird, strategy, data, out, UINT64_MAX, &aborted);
   if (decoded) {
     if (layout == Layout::BirdCurve) {
       std::memcpy(decoded, out, count * sizeof(uint16_t));

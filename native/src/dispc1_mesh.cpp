@@ -129,10 +129,9 @@ class MeshCompressor {
   const CompressOptions& opt_;
   const MeshOutput& out_;
   uint32_t t_;
-  std::vector<uint64_t> start_;           // per triangle: first value in work_ / decoded_
-  std::unique_ptr<uint16_t[]> original_;  // the input, bird order
-  std::vector<uint16_t> work_;            // what gets encoded: input with neighbours' decoded edges
-  std::vector<uint8_t> constrained_;      // per value: must decode exactly to work_
+  std::vector<uint64_t> start_;       // per triangle: first value in work_ / decoded_
+  std::vector<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
+  std::vector<uint8_t> constrained_;  // per value: must decode exactly to work_
   std::unique_ptr<uint16_t[]> decoded_;
   std::vector<std::vector<Neighbour>> adj_;
   std::vector<uint8_t> coded_, format_;
@@ -146,11 +145,11 @@ class MeshCompressor {
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    original_.reset(new uint16_t[total]);
+    work_.resize(total);
     parallel_for(t_, opt_.threads, [&](uint32_t t) {
       const uint32_t n = vertex_count(level(t));
       const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
-      uint16_t* dst = original_.get() + start_[t];
+      uint16_t* dst = work_.data() + start_[t];
       if (in_.layout == Layout::BirdCurve) {
         std::memcpy(dst, src, n * sizeof(uint16_t));
       } else {
@@ -158,7 +157,6 @@ class MeshCompressor {
         for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i];
       }
     });
-    work_.assign(original_.get(), original_.get() + total);
     constrained_.assign(total, 0);
   }
 
@@ -241,27 +239,37 @@ class MeshCompressor {
 
   // Encodes t with f into its scratch bytes and decoded_; true when the constrained
   // vertices decode exactly.
-  bool try_format_constraints(uint32_t t, BlockFormat f) {
+  bool try_format_constraints(uint32_t t, BlockFormat f, uint64_t budget = UINT64_MAX) {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* w = work_.data() + start_[t];
     uint16_t* dec = decoded_.get() + start_[t];
-    encode_triangle(f, lv, w, Layout::BirdCurve, opt_.strategy, bytes_.get() + scratch_at_[t], dec);
+    bool aborted = false;
+    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, bytes_.get() + scratch_at_[t], dec, &aborted);
+    if (aborted) return false;
     const uint8_t* con = constrained_.data() + start_[t];
     for (uint32_t i = 0; i < n; ++i)
       if (con[i] && dec[i] != w[i]) return false;
     return true;
   }
 
-  // ... and the quality gate holds.
+  // ... and the quality gate holds. A block whose squared error passes what the gate could
+  // accept (2 x limit per vertex with the doubled weights, or max_error^2 per vertex) stops
+  // encoding early.
   bool try_format(uint32_t t, BlockFormat f) {
-    return try_format_constraints(t, f) && gate(t, f, decoded_.get() + start_[t]);
+    const uint32_t per_block = vertex_count(std::min(level(t), block_level(f)));
+    uint64_t budget = UINT64_MAX;
+    if (opt_.max_error >= 0)
+      budget = uint64_t(opt_.max_error) * uint64_t(opt_.max_error) * per_block;
+    else if (opt_.min_psnr > 0)
+      budget = uint64_t(std::ceil(mse_limit_ * 2.0 * per_block));
+    return try_format_constraints(t, f, budget) && gate(t, f, decoded_.get() + start_[t]);
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its
   // neighbours fixed, and which must decode exactly) do not count.
   bool gate(uint32_t t, BlockFormat f, const uint16_t* dec) const {
     const uint32_t lv = level(t), n = vertex_count(lv);
-    const uint16_t* ref = original_.get() + start_[t];
+    const uint16_t* ref = work_.data() + start_[t];  // the input after shared vertices were unified
     const uint8_t* con = constrained_.data() + start_[t];
     if (opt_.max_error >= 0) {
       for (uint32_t i = 0; i < n; ++i)

@@ -191,4 +191,9 @@ constexpr const SplitMap* split_map(uint32_t base_level, uint32_t block_lvl) {
   return nullptr;
 }
 
+// The triangle encoder with an early exit, for the mesh compressor: bird order in and out;
+// gives up (*aborted) as soon as a block's squared error passes block_budget.
+uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
+                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted);
+
 }  // namespace microbake::dispc1::detail

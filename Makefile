@@ -25,8 +25,8 @@ test: python-deps system-test-deps lint
 	MICROBAKE_WERROR=$(WERROR) $(BIN)/python -m pytest
 
 lint: python-deps
-	$(BIN)/ruff check api native/python tests
-	$(BIN)/ruff format --check api native/python tests
+	$(BIN)/ruff check api service worker native/python tests bench
+	$(BIN)/ruff format --check api service worker native/python tests bench
 	$(MAKE) -s lint-types
 	$(BIN)/clang-format --dry-run --Werror native/include/microbake/*.h native/src/*.cpp \
 	  native/binding/*.cpp native/tools/*.cpp native/fuzz/*.cpp
@@ -36,11 +36,13 @@ lint-types: python-deps
 	rm -rf build/typecheck && mkdir -p build/typecheck/microbake
 	ln -s $(CURDIR)/native/python/microbake/* build/typecheck/microbake/
 	ln -s $(CURDIR)/api build/typecheck/microbake/api
+	ln -s $(CURDIR)/service build/typecheck/microbake/service
+	ln -s $(CURDIR)/worker build/typecheck/microbake/worker
 	$(BIN)/mypy
 
 format: python-deps
-	$(BIN)/ruff format api native/python tests
-	$(BIN)/ruff check --fix api native/python tests
+	$(BIN)/ruff format api service worker native/python tests bench
+	$(BIN)/ruff check --fix api service worker native/python tests bench
 	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/binding/*.cpp \
 	  native/tools/*.cpp native/fuzz/*.cpp
 

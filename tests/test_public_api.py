@@ -75,3 +75,13 @@ def test_dispc1_and_dmm_public_api() -> None:
     }  # fmt: skip
     assert set(dmm.__all__) == {"DmmError", "compress_bary", "decompress_bary", "read_obj_triangles"}
     assert all(hasattr(dispc1, n) for n in dispc1.__all__) and all(hasattr(dmm, n) for n in dmm.__all__)
+
+
+def test_namespaced_import_names() -> None:
+    import microbake.api
+    import microbake.api.cli
+    import microbake.service
+    import microbake.worker
+
+    assert microbake.api.cli.app.info.name == "microbake"
+    assert microbake.service.__all__ == [] and microbake.worker.__all__ == []  # reserved for issue 5

@@ -43,8 +43,10 @@ def values_for(indices: np.ndarray, n: int, level: int, kind: str) -> np.ndarray
     pos = np.einsum("vk,tkc->tvc", wgt, corners)  # integer positions * m
     ipos = pos * (32 // m)  # on the level-5 lattice, for the noise hash
     x, y = pos[..., 0] / (m * n), pos[..., 1] / (m * n)  # 0..1 over the grid
-    smooth = 1024 + 500 * np.sin(2 * np.pi * (1.3 * x + 0.2)) * np.cos(2 * np.pi * 1.1 * y) + 250 * np.sin(
-        2 * np.pi * (2.7 * x + 3.1 * y)
+    smooth = (
+        1024
+        + 500 * np.sin(2 * np.pi * (1.3 * x + 0.2)) * np.cos(2 * np.pi * 1.1 * y)
+        + 250 * np.sin(2 * np.pi * (2.7 * x + 3.1 * y))
     )
     if kind == "smooth":
         v = smooth
@@ -93,8 +95,8 @@ def run_case(n: int, level: int, kind: str, repeat: int) -> dict[str, Any]:
             if strategy == "optimized" and threads == 1:
                 for dthreads in (1, 2):
                     td, _ = timed(
-                        lambda th=dthreads: dispc1.decompress_mesh(
-                            levels, out.data, out.byte_offsets, out.block_formats, threads=th
+                        lambda th=dthreads, o=out: dispc1.decompress_mesh(
+                            levels, o.data, o.byte_offsets, o.block_formats, threads=th
                         ),
                         repeat,
                     )
@@ -113,10 +115,16 @@ def mesh_vectors(repeat: int) -> list[dict[str, Any]]:
         m = read_mesh(path)
         row: dict[str, Any] = {"vector": path.stem}
         for strategy in ("reference", "optimized"):
-            t, out = timed(
-                lambda s=strategy: dispc1.compress_mesh(
-                    m.indices, m.levels, m.values, value_offsets=m.value_offsets, layout="umajor",
-                    min_psnr=m.min_psnr, lossless_boundary="even" if m.lossless_edges else False, strategy=s,
+            _, out = timed(
+                lambda s=strategy, mv=m: dispc1.compress_mesh(
+                    mv.indices,
+                    mv.levels,
+                    mv.values,
+                    value_offsets=mv.value_offsets,
+                    layout="umajor",
+                    min_psnr=mv.min_psnr,
+                    lossless_boundary="even" if mv.lossless_edges else False,
+                    strategy=s,
                 ),
                 repeat,
             )
@@ -147,7 +155,8 @@ def main() -> None:
                     f"opt {r['encode_optimized_1t_mutri_s']:7.1f} (x{r['encode_speedup_vs_reference']:.2f})  "
                     f"opt 2t {r['encode_optimized_2t_mutri_s']:7.1f} (x{r['encode_two_thread_scaling']:.2f})  "
                     f"decode 1t {r['decode_1t_mutri_s']:7.1f} 2t {r['decode_2t_mutri_s']:7.1f}  "
-                    f"PSNR ref {r['reference_psnr'] or float('inf'):.2f} opt {r['optimized_psnr'] or float('inf'):.2f}  "
+                    f"PSNR ref {r['reference_psnr'] or float('inf'):.2f} "
+                    f"opt {r['optimized_psnr'] or float('inf'):.2f}  "
                     f"B/µtri ref {r['reference_bytes_per_mutri']:.4f} opt {r['optimized_bytes_per_mutri']:.4f}",
                     flush=True,
                 )

@@ -146,6 +146,41 @@ inline void write_level(const FormatCode& fc, uint32_t l, const Choice* choice, 
   st.sse = sse;
 }
 
+// The two candidates of a 1-bit correction (c = -1 or 0) and the four of a 2-bit one, unrolled.
+template <uint32_t N>
+[[gnu::always_inline]] inline Choice small_correction(uint32_t p, uint32_t ref, uint32_t s) {
+  constexpr int32_t lo = -(1 << (N - 1));
+  Choice best{lo, (p + (uint32_t(lo) << s)) & 2047u, 0};
+  best.err = uint32_t(std::abs(int32_t(ref) - int32_t(best.value)));
+  for (int32_t c = lo + 1; c < -lo; ++c) {
+    const uint32_t value = (p + (uint32_t(c) << s)) & 2047u;
+    const uint32_t err = uint32_t(std::abs(int32_t(ref) - int32_t(value)));
+    const bool better = err < best.err;
+    best.c = better ? c : best.c;
+    best.value = better ? value : best.value;
+    best.err = better ? err : best.err;
+  }
+  return best;
+}
+
+// Corrections of vertices first..last-1 with each type's shift minus `down` (types whose
+// shift is below `down` are skipped).
+inline void fill_choices(const FormatCode& fc, uint32_t first, uint32_t last, uint32_t n, const uint32_t* pred,
+                         const uint16_t* ref, const uint32_t* shift, uint32_t down, Choice* out) {
+  uint32_t s[4];
+  for (uint32_t t = 0; t < 4; ++t) s[t] = shift[t] >= down ? shift[t] - down : 0;
+  if (n == 1) {
+    for (uint32_t i = first; i < last; ++i) out[i] = small_correction<1>(pred[i], ref[i], s[fc.v[i].type]);
+  } else if (n == 2) {
+    for (uint32_t i = first; i < last; ++i) out[i] = small_correction<2>(pred[i], ref[i], s[fc.v[i].type]);
+  } else {
+    for (uint32_t i = first; i < last; ++i) out[i] = best_correction(pred[i], ref[i], s[fc.v[i].type], n);
+  }
+  if (down)
+    for (uint32_t i = first; i < last; ++i)
+      if (shift[fc.v[i].type] < down) out[i] = Choice{0, 0, 0};  // not a candidate: adds no error
+}
+
 // Encodes levels from..level into st (levels below `from` already in it). With `fork`
 // (optimized rule only), at the first level whose shifts depart from the reference, the
 // reference rule's state after that level is copied to *fork and *diverged set.
@@ -177,7 +212,7 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
     } else {
       for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(st.dec[fc.v[i].a]) + st.dec[fc.v[i].b] + 1) >> 1;
     }
-    for (uint32_t i = first; i < last; ++i) tried[0][i] = best_correction(pred[i], ref[i], shift[fc.v[i].type], n);
+    fill_choices(fc, first, last, n, pred, ref, shift, 0, tried[0]);
     if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3])) {
       write_level(fc, l, tried[0], shift, st);
       if (st.sse > budget) return true;
@@ -186,13 +221,11 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
     // Each type's shift: the reference one or one less, whichever has the least squared
     // error at this level.
     uint64_t trial[4][kTrials] = {};
+    fill_choices(fc, first, last, n, pred, ref, shift, 1, tried[1]);  // types with shift 0: unused
     for (uint32_t i = first; i < last; ++i) {
       const uint32_t t = fc.v[i].type;
       trial[t][0] += uint64_t(tried[0][i].err) * tried[0][i].err;
-      if (shift[t] >= 1) {
-        tried[1][i] = best_correction(pred[i], ref[i], shift[t] - 1, n);
-        trial[t][1] += uint64_t(tried[1][i].err) * tried[1][i].err;
-      }
+      trial[t][1] += uint64_t(tried[1][i].err) * tried[1][i].err;
     }
     uint32_t chosen[4], pick[4];
     bool departs = false;

@@ -1,10 +1,14 @@
 // DispC1 block codec speed: encode_block (reference and optimized) and decode_block on 2000
 // lvl5 blocks of smooth + detail data, best of 5 rounds. bench/run_dispc1_blocks.sh runs it.
+// Usage: bench_dispc1 [reference|optimized|decode] [rounds] (default: all three, 5 rounds);
+// one part with 1 round is what to hand to `valgrind --tool=callgrind` for instruction counts.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <vector>
 
 #include "microbake/bird_curve.h"
@@ -13,7 +17,10 @@
 namespace mb = microbake;
 namespace dispc1 = microbake::dispc1;
 
-int main() {
+int main(int argc, char** argv) {
+  const char* only = argc > 1 ? argv[1] : "";
+  const int rounds = argc > 2 ? std::atoi(argv[2]) : 5;
+  auto wanted = [only](const char* part) { return !*only || std::strcmp(only, part) == 0; };
   const uint32_t level = 5, count = mb::vertex_count(level), blocks = 2000;
   std::vector<uint16_t> values(size_t(blocks) * count);
   for (uint32_t b = 0; b < blocks; ++b)
@@ -26,9 +33,11 @@ int main() {
   std::vector<uint8_t> data(size_t(blocks) * 128);
   uint16_t dec[561];
   for (const auto strategy : {dispc1::Strategy::Reference, dispc1::Strategy::Optimized}) {
+    const bool is_ref = strategy == dispc1::Strategy::Reference;
+    if (!wanted(is_ref ? "reference" : "optimized") && !(std::strcmp(only, "decode") == 0 && is_ref)) continue;
     double best = 1e9;
     uint64_t sse = 0;
-    for (int round = 0; round < 5; ++round) {
+    for (int round = 0; round < rounds; ++round) {
       sse = 0;
       const auto t0 = std::chrono::steady_clock::now();
       for (uint32_t b = 0; b < blocks; ++b)
@@ -40,9 +49,10 @@ int main() {
                 strategy == dispc1::Strategy::Reference ? "reference" : "optimized", best * 1e6, 1024 / best / 1e6,
                 (unsigned long long)sse);
   }
+  if (!wanted("decode")) return 0;
   double best = 1e9;
   uint64_t sink = 0;
-  for (int round = 0; round < 5; ++round) {
+  for (int round = 0; round < rounds; ++round) {
     const auto t0 = std::chrono::steady_clock::now();
     for (uint32_t b = 0; b < blocks; ++b) {
       dispc1::decode_block(dispc1::BlockFormat::Lvl5Pack1024, &data[size_t(b) * 128], dec);

@@ -213,7 +213,12 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
       for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(st.dec[fc.v[i].a]) + st.dec[fc.v[i].b] + 1) >> 1;
     }
     fill_choices(fc, first, last, n, pred, ref, shift, 0, tried[0]);
-    if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3])) {
+    // The optimized rule re-chooses only the finest level's shifts: that level holds most of
+    // the vertices and most of the error, and a departure there needs no reference rerun
+    // (the reference cannot catch up after its last level). Measured on 2000 lvl5 blocks,
+    // trying every level would cut 34 % of the squared error instead of 21 %, for 1.6x the
+    // instructions (bench/run_dispc1_blocks.sh under callgrind).
+    if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3]) || l != level) {
       write_level(fc, l, tried[0], shift, st);
       if (st.sse > budget) return true;
       continue;
@@ -280,10 +285,14 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
   if (parted && rule == Rule::BestOfBoth) {
     const uint32_t from = fork.shifts[0][0] + 1;
     fork.shifts[0][0] = 0;
-    bool unused = false;
-    const bool fork_aborted =
-        fork.sse > budget || run_levels<false>(fc, level, ref, fork, from, nullptr, &unused, budget);
-    if (!fork_aborted && (st_aborted || fork.sse <= st.sse)) st = fork, st_aborted = false;
+    // The reference's error so far is a lower bound of its total: if the optimized total is
+    // already within it, the reference cannot win and need not be finished.
+    if (st_aborted || st.sse >= fork.sse) {
+      bool unused = false;
+      const bool fork_aborted =
+          fork.sse > budget || run_levels<false>(fc, level, ref, fork, from, nullptr, &unused, budget);
+      if (!fork_aborted && (st_aborted || fork.sse <= st.sse)) st = fork, st_aborted = false;
+    }
   }
   *diverged = *diverged || parted;
   if (st_aborted) return *aborted = true, st.sse;

@@ -44,8 +44,9 @@ enum class Layout : uint32_t { UMajor = 1, BirdCurve = 2 };
 // Encoder strategies. Reference reproduces NVIDIA's encoder byte for byte: per level and
 // vertex type the smallest shift that lets every exact correction fit (clamped to the
 // format's maximum), then per vertex the correction with the least |error| (ties to the lower
-// correction). Optimized searches the shifts for the least squared error and never returns a
-// block with a larger squared error than Reference's.
+// correction). Optimized also tries, for the finest level, each type's shift minus one and
+// keeps whichever has the least squared error; it never returns a block (a triangle, for
+// several blocks) with a larger squared error than Reference's.
 enum class Strategy : uint32_t { Reference = 0, Optimized = 1 };
 
 // ---- block codec ----------------------------------------------------------------------

@@ -63,20 +63,6 @@ inline int64_t floor_div(int64_t a, int64_t b) {
 // closest to ref in plain integer distance; ties go to the lower c.
 [[gnu::always_inline]] inline Choice best_correction(uint32_t p, uint32_t ref, uint32_t s, uint32_t n) {
   const int32_t lo = -(1 << (n - 1)), hi = (1 << (n - 1)) - 1;
-  if (n <= 2) {
-    // 2 or 4 candidates: try them all without branches (the fast path's range test would be
-    // a coin flip here), ascending, so ties keep the lower correction.
-    Choice best{lo, 0, UINT32_MAX};
-    for (int32_t c = lo; c <= hi; ++c) {
-      const uint32_t value = (p + (uint32_t(c) << s)) & 2047u;
-      const uint32_t err = uint32_t(std::abs(int32_t(ref) - int32_t(value)));
-      const bool better = err < best.err;
-      best.c = better ? c : best.c;
-      best.value = better ? value : best.value;
-      best.err = better ? err : best.err;
-    }
-    return best;
-  }
   if (n + s <= 11) {
     // Fast path. The reachable values p + c 2^s span at most 2048, so ref has one image
     // p + d within reach (d = ref - p wrapped to [-1024, 1024)). When both neighbours of d on
@@ -101,7 +87,7 @@ inline int64_t floor_div(int64_t a, int64_t b) {
   if (n <= 4 || s >= 11) {
     for (int32_t c = lo; c <= hi; ++c) consider(c);
     return best;
-  }  // (n <= 2 never gets here)
+  }
   // p + c 2^s spans less than [-2048, 4096): |error| is V-shaped between the wrap points,
   // so its minimum is next to a target ref + 2048k or at a wrap point or a range end.
   const int64_t step = int64_t(1) << s;

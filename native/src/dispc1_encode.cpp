@@ -167,6 +167,103 @@ inline void fill_choices(const FormatCode& fc, uint32_t first, uint32_t last, ui
       if (shift[fc.v[i].type] < down) out[i] = Choice{0, 0, 0};  // not a candidate: adds no error
 }
 
+// A level of 1-bit corrections (lvl5's finest, 73 % of its vertices), in plain arrays so the
+// compiler vectorizes it: per vertex the correction is -1 (value p - 2^s) or 0 (value p),
+// whichever is closer, ties to -1. Writes the chosen bit (1 for -1), value and error.
+inline void one_bit_level(const FormatCode& fc, uint32_t first, uint32_t last, const uint32_t* pred,
+                          const uint16_t* ref, const uint32_t* shift, uint8_t* bit, uint16_t* value, uint16_t* err) {
+  uint16_t step[4];
+  for (uint32_t t = 0; t < 4; ++t) step[t] = uint16_t(shift[t] >= 11 ? 0 : (1u << shift[t]));  // 2^s mod 2048
+  const uint16_t* m0 = fc.type_mask[0];
+  const uint16_t* m1 = fc.type_mask[1];
+  const uint16_t* m2 = fc.type_mask[2];
+  const uint16_t* m3 = fc.type_mask[3];
+  for (uint32_t i = first; i < last; ++i) {
+    const uint16_t st = uint16_t((m0[i] & step[0]) | (m1[i] & step[1]) | (m2[i] & step[2]) | (m3[i] & step[3]));
+    const int32_t p = int32_t(pred[i]), r = int32_t(ref[i]);
+    const int32_t lo = (p - st) & 2047;
+    const int32_t e_lo = r > lo ? r - lo : lo - r, e_hi = r > p ? r - p : p - r;
+    const bool take_lo = e_lo <= e_hi;
+    bit[i] = take_lo;
+    value[i] = uint16_t(take_lo ? lo : p);
+    err[i] = uint16_t(take_lo ? e_lo : e_hi);
+  }
+}
+
+// Writes a 1-bit level into st: the reference choices, or with `optimized` (finest level
+// only) each type's shift or one less, by least squared error; forks the reference into
+// *fork on a departure like run_levels. Returns true when more levels follow. Every loop
+// here is over plain arrays, so the compiler vectorizes them.
+inline bool one_bit(const FormatCode& fc, uint32_t l, uint32_t level, uint32_t first, uint32_t last,
+                    const uint32_t* pred, const uint16_t* ref, const uint32_t* shift, LevelState& st, LevelState* fork,
+                    bool* diverged, bool optimized) {
+  alignas(16) uint8_t bit0[kMaxBlockValues + 8], bit1[kMaxBlockValues + 8];
+  alignas(16) uint16_t val0[kMaxBlockValues], val1[kMaxBlockValues], err0[kMaxBlockValues], err1[kMaxBlockValues];
+  one_bit_level(fc, first, last, pred, ref, shift, bit0, val0, err0);
+  uint32_t chosen[4] = {shift[0], shift[1], shift[2], shift[3]};
+  bool departs = false;
+  if (optimized && l == level && (shift[0] | shift[1] | shift[2] | shift[3])) {
+    uint32_t down[4];
+    for (uint32_t t = 0; t < 4; ++t) down[t] = shift[t] ? shift[t] - 1 : 0;
+    one_bit_level(fc, first, last, pred, ref, down, bit1, val1, err1);
+    uint64_t sse0[4], sse1[4];
+    for (uint32_t t = 0; t < 4; ++t) {
+      const uint16_t* m = fc.type_mask[t];
+      uint32_t a = 0, b = 0;  // at most 561 * 2047^2 < 2^32
+      for (uint32_t k = first; k < last; ++k) {
+        const uint32_t on = m[k] & 1u;  // masks are 0 or 0xFFFF: arithmetic, not branches
+        a += uint32_t(err0[k]) * err0[k] * on;
+        b += uint32_t(err1[k]) * err1[k] * on;
+      }
+      sse0[t] = a, sse1[t] = b;
+    }
+    for (uint32_t t = 0; t < 4; ++t)
+      if (shift[t] >= 1 && sse1[t] < sse0[t]) chosen[t] = down[t], departs = true;
+  }
+  auto write = [&](LevelState& into, const uint32_t* shifts, bool mixed) {
+    for (uint32_t t = 0; t < 4; ++t) into.shifts[l][t] = shifts[t];
+    alignas(16) uint8_t bits[kMaxBlockValues + 8];
+    uint32_t sse = 0;
+    if (mixed) {
+      uint16_t alt[4];
+      for (uint32_t t = 0; t < 4; ++t) alt[t] = shifts[t] != shift[t] ? 0xFFFF : 0;
+      const uint16_t *m0 = fc.type_mask[0], *m1 = fc.type_mask[1], *m2 = fc.type_mask[2], *m3 = fc.type_mask[3];
+      for (uint32_t k = first; k < last; ++k) {
+        const uint16_t a = uint16_t((m0[k] & alt[0]) | (m1[k] & alt[1]) | (m2[k] & alt[2]) | (m3[k] & alt[3]));
+        const uint32_t e = uint16_t((err1[k] & a) | (err0[k] & ~a));
+        bits[k] = uint8_t((bit1[k] & a) | (bit0[k] & ~a));
+        into.dec[k] = uint16_t((val1[k] & a) | (val0[k] & ~a));
+        sse += e * e;
+      }
+    } else {
+      for (uint32_t k = first; k < last; ++k) {
+        bits[k] = bit0[k];
+        into.dec[k] = val0[k];
+        sse += uint32_t(err0[k]) * err0[k];
+      }
+    }
+    into.sse += sse;
+    // eight 0/1 bytes -> one byte, first vertex in bit 0
+    StreamWriter sw = into.sw;
+    uint32_t k = first;
+    for (; k + 8 <= last; k += 8) {
+      uint64_t x;
+      std::memcpy(&x, bits + k, 8);
+      sw.put(into.w.buf, 8, uint32_t((x * 0x0102040810204080ull) >> 56));
+    }
+    for (; k < last; ++k) sw.put(into.w.buf, 1, bits[k]);
+    into.sw = sw;
+  };
+  if (departs && fork && !*diverged) {
+    *fork = st;
+    write(*fork, shift, false);
+    fork->shifts[0][0] = l;
+  }
+  *diverged = *diverged || departs;
+  write(st, chosen, departs);
+  return l != level;
+}
+
 // Encodes levels from..level into st (levels below `from` already in it). With `fork`
 // (optimized rule only), at the first level whose shifts depart from the reference, the
 // reference rule's state after that level is copied to *fork and *diverged set.
@@ -197,6 +294,11 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
       }
     } else {
       for (uint32_t i = first; i < last; ++i) pred[i] = (uint32_t(st.dec[fc.v[i].a]) + st.dec[fc.v[i].b] + 1) >> 1;
+    }
+    if (n == 1) {  // lvl5's finest level: vectorized, and the optimized rule's choice
+      if (one_bit(fc, l, level, first, last, pred, ref, shift, st, optimized ? fork : nullptr, diverged, optimized))
+        continue;
+      return st.sse > budget;
     }
     fill_choices(fc, first, last, n, pred, ref, shift, 0, tried[0]);
     // The optimized rule re-chooses only the finest level's shifts: that level holds most of

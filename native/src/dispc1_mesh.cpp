@@ -247,9 +247,9 @@ class MeshCompressor {
     detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, bytes_.get() + scratch_at_[t], dec, &aborted);
     if (aborted) return false;
     const uint8_t* con = constrained_.data() + start_[t];
-    for (uint32_t i = 0; i < n; ++i)
-      if (con[i] && dec[i] != w[i]) return false;
-    return true;
+    uint32_t missed = 0;  // no early exit: the loop vectorizes
+    for (uint32_t i = 0; i < n; ++i) missed |= con[i] & uint32_t(dec[i] != w[i]);
+    return missed == 0;
   }
 
   // ... and the quality gate holds. A block whose squared error passes what the gate could
@@ -293,9 +293,10 @@ class MeshCompressor {
     if (lv <= fc.level) {  // one block: its boundary at level lv is the base triangle's
       const uint8_t* on_edge = detail::kEdges[lv].on_edge;
       int64_t num = 0, den = 0;
-      for (uint32_t b = 0; b < n; ++b) {
-        const int64_t wgt = con[b] ? 0 : on_edge[b] ? 1 : 2, d = int64_t(ref[b]) - int64_t(dec[b]);
-        num += wgt * d * d;
+      for (uint32_t b = 0; b < n; ++b) {  // branch-free, so it vectorizes
+        const uint32_t wgt = (2u - on_edge[b]) * (1u - con[b]);
+        const int32_t d = int32_t(ref[b]) - int32_t(dec[b]);
+        num += int64_t(wgt * uint32_t(d * d));
         den += wgt;
       }
       return double(num) <= limit * double(den);

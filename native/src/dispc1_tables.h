@@ -31,6 +31,7 @@ struct FormatCode {
   uint8_t shift_width[6];    // 0: the level has no shift fields
   uint16_t shift_bit[6][4];  // absolute positions, order interior, edge0, edge1, edge2
   VertexCode v[kMaxBlockValues];
+  uint16_t type_mask[4][kMaxBlockValues];  // 0xFFFF where vertex i has type t: lets loops pick a shift without a gather
 };
 
 constexpr uint8_t block_vertex_type(uint32_t u, uint32_t v, uint32_t n) {
@@ -71,6 +72,7 @@ constexpr FormatCode make_format(uint32_t format) {
       c.u = uint8_t(u), c.v = uint8_t(v);
       c.level = uint8_t(vertex_level(u, v, f));
       c.type = block_vertex_type(u, v, n);
+      fc.type_mask[c.type][i] = 0xFFFF;
       c.edge = uint8_t(u == 0 || v == 0 || u + v == n);
       if (i < 3) {
         c.bit = uint16_t(11 * i), c.width = 11;

@@ -206,16 +206,22 @@ inline bool one_bit(const FormatCode& fc, uint32_t l, uint32_t level, uint32_t f
     uint32_t down[4];
     for (uint32_t t = 0; t < 4; ++t) down[t] = shift[t] ? shift[t] - 1 : 0;
     one_bit_level(fc, first, last, pred, ref, down, bit1, val1, err1);
-    uint64_t sse0[4], sse1[4];
-    for (uint32_t t = 0; t < 4; ++t) {
-      const uint16_t* m = fc.type_mask[t];
-      uint32_t a = 0, b = 0;  // at most 561 * 2047^2 < 2^32
-      for (uint32_t k = first; k < last; ++k) {
-        const uint32_t on = m[k] & 1u;  // masks are 0 or 0xFFFF: arithmetic, not branches
-        a += uint32_t(err0[k]) * err0[k] * on;
-        b += uint32_t(err1[k]) * err1[k] * on;
+    // Per type squared errors: the edge types from their short slot lists, the interior as
+    // the rest of a vectorized total.
+    uint32_t total0 = 0, total1 = 0;  // at most 561 * 2047^2 < 2^32
+    for (uint32_t k = first; k < last; ++k) {
+      total0 += uint32_t(int32_t(err0[k]) * err0[k]);
+      total1 += uint32_t(int32_t(err1[k]) * err1[k]);
+    }
+    uint64_t sse0[4] = {total0, 0, 0, 0}, sse1[4] = {total1, 0, 0, 0};
+    for (uint32_t t = 1; t < 4; ++t) {
+      for (uint32_t j = 0; j < fc.edge_count[l][t]; ++j) {
+        const uint32_t k = fc.edge_slot[l][t][j];
+        sse0[t] += uint32_t(err0[k]) * err0[k];
+        sse1[t] += uint32_t(err1[k]) * err1[k];
       }
-      sse0[t] = a, sse1[t] = b;
+      sse0[0] -= sse0[t];
+      sse1[0] -= sse1[t];
     }
     for (uint32_t t = 0; t < 4; ++t)
       if (shift[t] >= 1 && sse1[t] < sse0[t]) chosen[t] = down[t], departs = true;

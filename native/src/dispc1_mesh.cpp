@@ -85,8 +85,9 @@ class MeshCompressor {
       if (in_.levels[t] > kMaxLevel) return r.status = MeshStatus::BadLevel, r;
     mse_limit_ = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
     load_inputs();
-    for (uint64_t i = 0; i < work_.size(); ++i)
-      if (work_[i] > 2047) return r.status = MeshStatus::BadValue, r;
+    uint32_t too_big = 0;
+    for (uint64_t i = 0; i < work_.size(); ++i) too_big |= uint32_t(work_[i] > 2047);
+    if (too_big) return r.status = MeshStatus::BadValue, r;
     build_adjacency();
     for (uint32_t t = 0; t < t_; ++t)
       for (const Neighbour& nb : adj_[t])

@@ -32,6 +32,8 @@ struct FormatCode {
   uint16_t shift_bit[6][4];  // absolute positions, order interior, edge0, edge1, edge2
   VertexCode v[kMaxBlockValues];
   uint16_t type_mask[4][kMaxBlockValues];  // 0xFFFF where vertex i has type t: lets loops pick a shift without a gather
+  uint16_t edge_count[6][4];               // per level, vertices of each edge type (1..3)
+  uint16_t edge_slot[6][4][32];            // and their slots
 };
 
 constexpr uint8_t block_vertex_type(uint32_t u, uint32_t v, uint32_t n) {
@@ -96,6 +98,10 @@ constexpr FormatCode make_format(uint32_t format) {
         c.bit = uint16_t(fc.start[l] + (i - vertex_count(l - 1)) * c.width);
       }
     }
+  for (uint32_t i = 3; i < fc.count; ++i) {
+    const VertexCode& c = fc.v[i];
+    if (c.type != 0) fc.edge_slot[c.level][c.type][fc.edge_count[c.level][c.type]++] = uint16_t(i);
+  }
   return fc;
 }
 

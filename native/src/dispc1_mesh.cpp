@@ -12,15 +12,53 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <new>
 #include <thread>
 #include <vector>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "dispc1_tables.h"
 
 namespace microbake::dispc1 {
 namespace {
+
+// A large scratch array, uninitialised, on transparent huge pages where the OS offers them:
+// tens of MB of fresh 4 KB pages cost thousands of page faults, which the threads then take
+// in turn.
+template <class T>
+class BigArray {
+ public:
+  BigArray() = default;
+  BigArray(const BigArray&) = delete;
+  BigArray& operator=(const BigArray&) = delete;
+  ~BigArray() { std::free(data_); }
+  void allocate(size_t count) {
+    std::free(data_);
+    constexpr size_t kHuge = size_t(2) << 20;
+    const size_t bytes = std::max<size_t>(kHuge, (count * sizeof(T) + kHuge - 1) / kHuge * kHuge);
+    data_ = static_cast<T*>(std::aligned_alloc(kHuge, bytes));
+    if (!data_) throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    madvise(data_, bytes, MADV_HUGEPAGE);
+#endif
+    size_ = count;
+  }
+  T* data() { return data_; }
+  const T* data() const { return data_; }
+  size_t size() const { return size_; }
+  T& operator[](size_t i) { return data_[i]; }
+  const T& operator[](size_t i) const { return data_[i]; }
+
+ private:
+  T* data_ = nullptr;
+  size_t size_ = 0;
+};
 
 template <class Fn>
 void parallel_for(uint32_t count, uint32_t threads, Fn&& fn) {
@@ -111,8 +149,8 @@ class MeshCompressor {
         if (allowed & (1u << b)) largest = std::max(largest, triangle_bytes(BlockFormat(b), level(t)));
       scratch_at_[t + 1] = scratch_at_[t] + largest;
     }
-    bytes_.reset(new uint8_t[scratch_at_[t_]]);  // written before read: no zeroing
-    decoded_.reset(new uint16_t[work_.size()]);
+    bytes_.allocate(scratch_at_[t_]);  // written before read: no zeroing
+    decoded_.allocate(work_.size());
     for (uint32_t level = 0; level <= kMaxLevel; ++level) {
       std::vector<uint32_t> pending;
       for (uint32_t t = 0; t < t_; ++t)
@@ -130,13 +168,13 @@ class MeshCompressor {
   const CompressOptions& opt_;
   const MeshOutput& out_;
   uint32_t t_;
-  std::vector<uint64_t> start_;       // per triangle: first value in work_ / decoded_
-  std::vector<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
-  std::vector<uint8_t> constrained_;  // per value: must decode exactly to work_
-  std::unique_ptr<uint16_t[]> decoded_;
+  std::vector<uint64_t> start_;    // per triangle: first value in work_ / decoded_
+  BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
+  BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
+  BigArray<uint16_t> decoded_;
   std::vector<std::vector<Neighbour>> adj_;
   std::vector<uint8_t> coded_, format_;
-  std::unique_ptr<uint8_t[]> bytes_;  // per triangle its largest allowed size, at scratch_at_
+  BigArray<uint8_t> bytes_;  // per triangle its largest allowed size, at scratch_at_
   std::vector<uint64_t> scratch_at_;
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
@@ -146,7 +184,7 @@ class MeshCompressor {
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    work_.resize(total);
+    work_.allocate(total);
     parallel_for(t_, opt_.threads, [&](uint32_t t) {
       const uint32_t n = vertex_count(level(t));
       const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
@@ -158,7 +196,9 @@ class MeshCompressor {
         for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i];
       }
     });
-    constrained_.assign(total, 0);
+    constrained_.allocate(total);
+    parallel_for(t_, opt_.threads,
+                 [&](uint32_t t) { std::memset(constrained_.data() + start_[t], 0, start_[t + 1] - start_[t]); });
   }
 
   void build_adjacency() {
@@ -243,9 +283,9 @@ class MeshCompressor {
   bool try_format_constraints(uint32_t t, BlockFormat f, uint64_t budget = UINT64_MAX) {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* w = work_.data() + start_[t];
-    uint16_t* dec = decoded_.get() + start_[t];
+    uint16_t* dec = decoded_.data() + start_[t];
     bool aborted = false;
-    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, bytes_.get() + scratch_at_[t], dec, &aborted);
+    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, bytes_.data() + scratch_at_[t], dec, &aborted);
     if (aborted) return false;
     const uint8_t* con = constrained_.data() + start_[t];
     uint32_t missed = 0;  // no early exit: the loop vectorizes
@@ -263,7 +303,7 @@ class MeshCompressor {
       budget = uint64_t(opt_.max_error) * uint64_t(opt_.max_error) * per_block;
     else if (opt_.min_psnr > 0)
       budget = uint64_t(std::ceil(mse_limit_ * 2.0 * per_block));
-    return try_format_constraints(t, f, budget) && gate(t, f, decoded_.get() + start_[t]);
+    return try_format_constraints(t, f, budget) && gate(t, f, decoded_.data() + start_[t]);
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its
@@ -315,7 +355,7 @@ class MeshCompressor {
 
   void propagate(uint32_t t) {
     for (const Neighbour& nb : adj_[t])
-      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_.get(), true);
+      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_.data(), true);
   }
 
   bool edges_agree(uint32_t t, const Neighbour& nb) const {
@@ -373,7 +413,7 @@ class MeshCompressor {
           }
         try_format_constraints(t, chosen);
         const uint16_t* w = work_.data() + start_[t];
-        const uint16_t* dec = decoded_.get() + start_[t];
+        const uint16_t* dec = decoded_.data() + start_[t];
         const uint8_t* con = constrained_.data() + start_[t];
         for (uint32_t i = 0; i < vertex_count(level(t)); ++i) r.edge_mismatches += con[i] && dec[i] != w[i];
         r.gate_failures += !gate(t, chosen, dec);
@@ -405,10 +445,10 @@ class MeshCompressor {
       const uint32_t lv = level(t), n = vertex_count(lv);
       const uint64_t gap_from = t ? offsets[t - 1] + triangle_bytes(BlockFormat(format_[t - 1]), level(t - 1)) : 0;
       std::memset(out_.data + gap_from, 0, offsets[t] - gap_from);  // alignment padding is zero
-      std::memcpy(out_.data + offsets[t], bytes_.get() + scratch_at_[t], triangle_bytes(f, lv));
+      std::memcpy(out_.data + offsets[t], bytes_.data() + scratch_at_[t], triangle_bytes(f, lv));
       out_.byte_offsets[t] = uint32_t(offsets[t]);
       out_.block_formats[t] = uint16_t(f);
-      const uint16_t* dec = decoded_.get() + start_[t];
+      const uint16_t* dec = decoded_.data() + start_[t];
       const auto [mn, mx] = std::minmax_element(dec, dec + n);
       out_.min_max[2 * t] = *mn;
       out_.min_max[2 * t + 1] = *mx;

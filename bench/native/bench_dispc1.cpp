@@ -1,14 +1,18 @@
 // DispC1 block codec speed: encode_block (reference and optimized) and decode_block on 2000
 // lvl5 blocks of smooth + detail data, best of 5 rounds. bench/run_dispc1_blocks.sh runs it.
-// Usage: bench_dispc1 [reference|optimized|decode] [rounds] (default: all three, 5 rounds);
+// Usage: bench_dispc1 [reference|optimized|decode|parallel] [rounds] (default: all, 5 rounds);
+// `parallel` encodes independent blocks on 1 and then 2 threads: the ceiling of what two
+// threads can give on this machine, with no shared work at all.
 // one part with 1 round is what to hand to `valgrind --tool=callgrind` for instruction counts.
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <thread>
 #include <vector>
 
 #include "microbake/bird_curve.h"
@@ -48,6 +52,31 @@ int main(int argc, char** argv) {
     std::printf("encode %-9s %6.2f us/block  %7.1f M utri/s  sse %llu\n",
                 strategy == dispc1::Strategy::Reference ? "reference" : "optimized", best * 1e6, 1024 / best / 1e6,
                 (unsigned long long)sse);
+  }
+  if (wanted("parallel")) {
+    double one = 0;
+    for (const uint32_t threads : {1u, 2u}) {
+      double best = 1e9;
+      for (int round = 0; round < rounds; ++round) {
+        std::atomic<uint32_t> next{0};
+        auto work = [&] {
+          uint16_t out[561];
+          for (uint32_t b; (b = next.fetch_add(16)) < blocks;)
+            for (uint32_t k = b; k < std::min(blocks, b + 16); ++k)
+              dispc1::encode_block(dispc1::BlockFormat::Lvl5Pack1024, level, &values[size_t(k) * count],
+                                   dispc1::Strategy::Optimized, &data[size_t(k) * 128], out);
+        };
+        const auto t0 = std::chrono::steady_clock::now();
+        std::vector<std::thread> pool;
+        for (uint32_t t = 1; t < threads; ++t) pool.emplace_back(work);
+        work();
+        for (auto& t : pool) t.join();
+        best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      }
+      if (threads == 1) one = best;
+      std::printf("independent blocks, %u thread(s): %7.1f M utri/s  (x%.2f)\n", threads, blocks * 1024 / best / 1e6,
+                  one / best);
+    }
   }
   if (!wanted("decode")) return 0;
   double best = 1e9;

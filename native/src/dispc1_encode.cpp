@@ -309,9 +309,9 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
     fill_choices(fc, first, last, n, pred, ref, shift, 0, tried[0]);
     // The optimized rule re-chooses only the finest level's shifts: that level holds most of
     // the vertices and most of the error, and a departure there needs no reference rerun
-    // (the reference cannot catch up after its last level). Measured on 2000 lvl5 blocks,
-    // trying every level would cut 34 % of the squared error instead of 21 %, for 1.6x the
-    // instructions (bench/run_dispc1_blocks.sh under callgrind).
+    // (the reference cannot catch up after its last level). Re-choosing every level's cut
+    // 34 % of the squared error instead of 21 % on the block benchmark, at about 2.6x the
+    // reference's instructions instead of 1.3x (docs/benchmarks.md).
     if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3]) || l != level) {
       write_level(fc, l, tried[0], shift, st);
       if (st.sse > budget) return true;

@@ -6,8 +6,14 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <new>
 #include <string>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 #include <tuple>
 #include <vector>
 
@@ -65,14 +71,31 @@ template <class T>
 struct RawArray {
   T* data;
   size_t size;
-  explicit RawArray(size_t n) : data(new T[n]), size(n) {}
+  // Large outputs go on transparent huge pages where the OS offers them (fewer page faults
+  // for the threads that fill them).
+  explicit RawArray(size_t n) : data(allocate(n)), size(n) {}
   RawArray(const RawArray&) = delete;
-  ~RawArray() { delete[] data; }
+  ~RawArray() { std::free(data); }
   nb::ndarray<nb::numpy, T> release(std::initializer_list<size_t> shape) {
     T* p = data;
     data = nullptr;
-    nb::capsule owner(p, [](void* q) noexcept { delete[] static_cast<T*>(q); });
+    nb::capsule owner(p, [](void* q) noexcept { std::free(q); });
     return nb::ndarray<nb::numpy, T>(p, shape, owner);
+  }
+  static T* allocate(size_t n) {
+    constexpr size_t kHuge = size_t(2) << 20;
+    const size_t bytes = std::max<size_t>(1, n * sizeof(T));
+    void* p = nullptr;
+    if (bytes >= 2 * kHuge) {
+      p = std::aligned_alloc(kHuge, (bytes + kHuge - 1) / kHuge * kHuge);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+      if (p) madvise(p, (bytes + kHuge - 1) / kHuge * kHuge, MADV_HUGEPAGE);
+#endif
+    } else {
+      p = std::malloc(bytes);
+    }
+    if (!p) throw std::bad_alloc();
+    return static_cast<T*>(p);
   }
 };
 

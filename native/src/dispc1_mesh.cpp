@@ -222,6 +222,7 @@ class MeshCompressor {
       size_t j = i;
       while (j < h.size() && h[j].lo == h[i].lo && h[j].hi == h[i].hi) ++j;
       if (j - i == 1) boundary_[3 * h[i].tri + h[i].edge] = 1;
+      if (j - i > 2) manifold_ = false;
       for (size_t a = i; a < j; ++a)
         for (size_t b = i; b < j; ++b)
           if (a != b && h[a].tri != h[b].tri)
@@ -231,18 +232,19 @@ class MeshCompressor {
     }
   }
   std::vector<uint8_t> boundary_;
+  bool manifold_ = true;  // no edge with more than two triangles
   Formats order_{};       // of the level being coded
   double mse_limit_ = 0;  // the PSNR gate as a weighted-MSE bound
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
-  void copy_edge(uint32_t t, const Neighbour& nb, const uint16_t* src, bool constrain) {
+  void copy_edge(uint32_t t, const Neighbour& nb, const uint16_t* src, bool constrain, bool skip_corners = false) {
     const uint32_t lt = level(t), ln = level(nb.tri);
     if (ln != lt && ln != lt + 1) return;
     const uint16_t* mine = edge_vertices(lt, nb.edge);
     const uint16_t* theirs = edge_vertices(ln, nb.other_edge);
     const uint32_t n = 1u << lt, scale = ln - lt, nn = 1u << ln;
-    for (uint32_t i = 0; i <= n; ++i) {
+    for (uint32_t i = skip_corners; i <= n - skip_corners; ++i) {
       const uint32_t j = nb.reversed ? nn - (i << scale) : (i << scale);
       const uint64_t dst = start_[nb.tri] + theirs[j];
       work_[dst] = src[start_[t] + mine[i]];
@@ -261,10 +263,19 @@ class MeshCompressor {
     std::stable_sort(corner.begin(), corner.end(), [](auto& a, auto& b) { return a.first < b.first; });
     for (size_t i = 1; i < corner.size(); ++i)
       if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
-    for (uint32_t t = 0; t < t_; ++t)
+    // Edges: on a manifold mesh every edge has one source and is written once, and the
+    // corners are already equal, so the triangles go in parallel (corners skipped). An edge
+    // with more than two triangles makes the copies order-dependent: then in order.
+    auto edges_of = [&](uint32_t t) {
       for (const Neighbour& nb : adj_[t])
         if ((level(nb.tri) == level(t) && nb.tri > t) || level(nb.tri) == level(t) + 1)
-          copy_edge(t, nb, work_.data(), false);
+          copy_edge(t, nb, work_.data(), false, manifold_);
+    };
+    if (manifold_) {
+      parallel_for(t_, opt_.threads, edges_of);
+    } else {
+      for (uint32_t t = 0; t < t_; ++t) edges_of(t);
+    }
   }
 
   void constrain_boundaries() {

@@ -93,6 +93,8 @@ def parse_formats(names: str | Iterable[str | int] | None) -> int:
 
 def _u16(values: npt.ArrayLike) -> npt.NDArray[np.uint16]:
     arr = np.asarray(values)
+    if arr.dtype == np.uint16:  # cannot be negative; the native code rejects values above 2047
+        return np.ascontiguousarray(arr).reshape(-1)
     if arr.size and (arr.min() < 0 or arr.max() > 2047):
         raise DispC1Error("UNORM11 values must be in 0..2047")
     return np.ascontiguousarray(arr, dtype=np.uint16).reshape(-1)

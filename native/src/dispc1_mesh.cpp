@@ -142,15 +142,15 @@ class MeshCompressor {
 
     coded_.assign(t_, 0);
     format_.assign(t_, 0);
-    scratch_at_.resize(t_ + 1);
-    for (uint32_t t = 0; t < t_; ++t) {
-      uint32_t largest = 0;
-      for (uint32_t b = 1; b <= 3; ++b)
-        if (allowed & (1u << b)) largest = std::max(largest, triangle_bytes(BlockFormat(b), level(t)));
-      scratch_at_[t + 1] = scratch_at_[t] + largest;
+    slot_.assign(t_, nullptr);
+    // Decoded values straight into the caller's buffer when it has the same layout.
+    direct_ = out_.decoded && in_.layout == Layout::BirdCurve && !in_.value_offsets;
+    if (direct_) {
+      dec_ = out_.decoded;
+    } else {
+      decoded_.allocate(work_.size());
+      dec_ = decoded_.data();
     }
-    bytes_.allocate(scratch_at_[t_]);  // written before read: no zeroing
-    decoded_.allocate(work_.size());
     for (uint32_t level = 0; level <= kMaxLevel; ++level) {
       std::vector<uint32_t> pending;
       for (uint32_t t = 0; t < t_; ++t)
@@ -174,8 +174,13 @@ class MeshCompressor {
   BigArray<uint16_t> decoded_;
   std::vector<std::vector<Neighbour>> adj_;
   std::vector<uint8_t> coded_, format_;
-  BigArray<uint8_t> bytes_;  // per triangle its largest allowed size, at scratch_at_
-  std::vector<uint64_t> scratch_at_;
+  // Encoded bytes: each pass has a buffer of its pending triangles x the format's size (so
+  // memory is touched only for what gets encoded); slot_[t] is t's latest attempt.
+  std::vector<std::unique_ptr<BigArray<uint8_t>>> pass_buffers_;
+  std::vector<std::unique_ptr<uint8_t[]>> resort_buffers_;
+  std::vector<uint8_t*> slot_;
+  uint16_t* dec_ = nullptr;  // decoded values: out_.decoded (direct_) or decoded_
+  bool direct_ = false;
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
 
@@ -294,9 +299,9 @@ class MeshCompressor {
   bool try_format_constraints(uint32_t t, BlockFormat f, uint64_t budget = UINT64_MAX) {
     const uint32_t lv = level(t), n = vertex_count(lv);
     const uint16_t* w = work_.data() + start_[t];
-    uint16_t* dec = decoded_.data() + start_[t];
+    uint16_t* dec = dec_ + start_[t];
     bool aborted = false;
-    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, bytes_.data() + scratch_at_[t], dec, &aborted);
+    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, slot_[t], dec, &aborted);
     if (aborted) return false;
     const uint8_t* con = constrained_.data() + start_[t];
     uint32_t missed = 0;  // no early exit: the loop vectorizes
@@ -314,7 +319,7 @@ class MeshCompressor {
       budget = uint64_t(opt_.max_error) * uint64_t(opt_.max_error) * per_block;
     else if (opt_.min_psnr > 0)
       budget = uint64_t(std::ceil(mse_limit_ * 2.0 * per_block));
-    return try_format_constraints(t, f, budget) && gate(t, f, decoded_.data() + start_[t]);
+    return try_format_constraints(t, f, budget) && gate(t, f, dec_ + start_[t]);
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its
@@ -366,7 +371,7 @@ class MeshCompressor {
 
   void propagate(uint32_t t) {
     for (const Neighbour& nb : adj_[t])
-      if (!coded_[nb.tri]) copy_edge(t, nb, decoded_.data(), true);
+      if (!coded_[nb.tri]) copy_edge(t, nb, dec_, true);
   }
 
   bool edges_agree(uint32_t t, const Neighbour& nb) const {
@@ -375,12 +380,16 @@ class MeshCompressor {
     const uint32_t n = 1u << level(t);
     for (uint32_t i = 0; i <= n; ++i) {
       const uint32_t j = nb.reversed ? n - i : i;
-      if (decoded_[start_[t] + mine[i]] != decoded_[start_[nb.tri] + theirs[j]]) return false;
+      if (dec_[start_[t] + mine[i]] != dec_[start_[nb.tri] + theirs[j]]) return false;
     }
     return true;
   }
 
   std::vector<uint32_t> pass(const std::vector<uint32_t>& pending, BlockFormat f, bool last, MeshResult& r) {
+    const uint32_t size = triangle_bytes(f, level(pending[0]));
+    pass_buffers_.push_back(std::make_unique<BigArray<uint8_t>>());
+    pass_buffers_.back()->allocate(pending.size() * size_t(size));
+    for (size_t i = 0; i < pending.size(); ++i) slot_[pending[i]] = pass_buffers_.back()->data() + i * size;
     std::vector<uint8_t> ok(pending.size(), 0);
     parallel_for(uint32_t(pending.size()), opt_.threads, [&](uint32_t i) { ok[i] = try_format(pending[i], f); });
     std::vector<uint32_t> passed, repair, rest;
@@ -416,6 +425,8 @@ class MeshCompressor {
       for (const uint32_t t : rest) {
         // The last resort: the first allowed format that reproduces the constrained vertices
         // (lvl3 always does), else the last one; counted as gate failures / mismatches.
+        resort_buffers_.emplace_back(new uint8_t[1024]);  // room for any format it may try
+        slot_[t] = resort_buffers_.back().get();
         BlockFormat chosen = f;
         for (uint32_t k = 0; k < order_.count; ++k)
           if (try_format_constraints(t, order_.order[k])) {
@@ -424,7 +435,7 @@ class MeshCompressor {
           }
         try_format_constraints(t, chosen);
         const uint16_t* w = work_.data() + start_[t];
-        const uint16_t* dec = decoded_.data() + start_[t];
+        const uint16_t* dec = dec_ + start_[t];
         const uint8_t* con = constrained_.data() + start_[t];
         for (uint32_t i = 0; i < vertex_count(level(t)); ++i) r.edge_mismatches += con[i] && dec[i] != w[i];
         r.gate_failures += !gate(t, chosen, dec);
@@ -456,14 +467,14 @@ class MeshCompressor {
       const uint32_t lv = level(t), n = vertex_count(lv);
       const uint64_t gap_from = t ? offsets[t - 1] + triangle_bytes(BlockFormat(format_[t - 1]), level(t - 1)) : 0;
       std::memset(out_.data + gap_from, 0, offsets[t] - gap_from);  // alignment padding is zero
-      std::memcpy(out_.data + offsets[t], bytes_.data() + scratch_at_[t], triangle_bytes(f, lv));
+      std::memcpy(out_.data + offsets[t], slot_[t], triangle_bytes(f, lv));
       out_.byte_offsets[t] = uint32_t(offsets[t]);
       out_.block_formats[t] = uint16_t(f);
-      const uint16_t* dec = decoded_.data() + start_[t];
+      const uint16_t* dec = dec_ + start_[t];
       const auto [mn, mx] = std::minmax_element(dec, dec + n);
       out_.min_max[2 * t] = *mn;
       out_.min_max[2 * t + 1] = *mx;
-      if (!out_.decoded) return;
+      if (!out_.decoded || direct_) return;
       uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
       if (in_.layout == Layout::BirdCurve) {
         std::memcpy(dst, dec, n * sizeof(uint16_t));

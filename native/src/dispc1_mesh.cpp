@@ -128,7 +128,7 @@ class MeshCompressor {
     if (too_big) return r.status = MeshStatus::BadValue, r;
     build_adjacency();
     for (uint32_t t = 0; t < t_; ++t)
-      for (const Neighbour& nb : adj_[t])
+      for (const Neighbour& nb : neighbours(t))
         if (nb.tri > t && std::abs(int(in_.levels[t]) - int(in_.levels[nb.tri])) > 1) {
           if (r.conflict_count < conflict_capacity && conflicts) {
             conflicts[2 * r.conflict_count] = t;
@@ -172,7 +172,8 @@ class MeshCompressor {
   BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
   BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
   BigArray<uint16_t> decoded_;
-  std::vector<std::vector<Neighbour>> adj_;
+  std::vector<Neighbour> adj_;  // neighbours of t at adj_start_[t] .. adj_start_[t + 1]
+  std::vector<uint32_t> adj_start_;
   std::vector<uint8_t> coded_, format_;
   // Encoded bytes: each pass has a buffer of its pending triangles x the format's size (so
   // memory is touched only for what gets encoded); slot_[t] is t's latest attempt.
@@ -207,8 +208,14 @@ class MeshCompressor {
   }
 
   void build_adjacency() {
+    // Half-edges keyed by their vertex pair, sorted (two halves in parallel, then merged: the
+    // order is total, so the result does not depend on the threads), then grouped into a
+    // compact neighbour table.
     struct HalfEdge {
-      uint32_t lo, hi, tri, edge, from;
+      uint64_t key;  // lo << 32 | hi
+      uint32_t idx;  // 3 * triangle + edge
+      uint32_t from;
+      bool operator<(const HalfEdge& o) const { return key != o.key ? key < o.key : idx < o.idx; }
     };
     std::vector<HalfEdge> h;
     h.reserve(size_t(t_) * 3);
@@ -216,26 +223,53 @@ class MeshCompressor {
       for (uint32_t e = 0; e < 3; ++e) {
         const uint32_t a = in_.indices[3 * t + e], b = in_.indices[3 * t + (e + 1) % 3];
         if (a == b) continue;
-        h.push_back({std::min(a, b), std::max(a, b), t, e, a});
+        h.push_back({(uint64_t(std::min(a, b)) << 32) | std::max(a, b), 3 * t + e, a});
       }
-    std::sort(h.begin(), h.end(), [](const HalfEdge& x, const HalfEdge& y) {
-      return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.tri != y.tri ? x.tri < y.tri : x.edge < y.edge;
-    });
-    adj_.assign(t_, {});
+    const auto mid = h.begin() + std::ptrdiff_t(h.size() / 2);
+    if (opt_.threads > 1 && h.size() > 4096) {
+      std::thread other([&] { std::sort(mid, h.end()); });
+      std::sort(h.begin(), mid);
+      other.join();
+      std::inplace_merge(h.begin(), mid, h.end());
+    } else {
+      std::sort(h.begin(), h.end());
+    }
     boundary_.assign(size_t(t_) * 3, 0);
-    for (size_t i = 0; i < h.size();) {
-      size_t j = i;
-      while (j < h.size() && h[j].lo == h[i].lo && h[j].hi == h[i].hi) ++j;
-      if (j - i == 1) boundary_[3 * h[i].tri + h[i].edge] = 1;
+    adj_start_.assign(size_t(t_) + 1, 0);
+    auto groups = [&](auto&& fn) {
+      for (size_t i = 0; i < h.size();) {
+        size_t j = i;
+        while (j < h.size() && h[j].key == h[i].key) ++j;
+        fn(i, j);
+        i = j;
+      }
+    };
+    groups([&](size_t i, size_t j) {
+      if (j - i == 1) boundary_[h[i].idx] = 1;
       if (j - i > 2) manifold_ = false;
       for (size_t a = i; a < j; ++a)
         for (size_t b = i; b < j; ++b)
-          if (a != b && h[a].tri != h[b].tri)
-            adj_[h[a].tri].push_back(
-                {h[b].tri, uint8_t(h[a].edge), uint8_t(h[b].edge), uint8_t(h[a].from != h[b].from)});
-      i = j;
-    }
+          if (a != b && h[a].idx / 3 != h[b].idx / 3) ++adj_start_[h[a].idx / 3 + 1];
+    });
+    for (uint32_t t = 0; t < t_; ++t) adj_start_[t + 1] += adj_start_[t];
+    adj_.resize(adj_start_[t_]);
+    std::vector<uint32_t> fill(adj_start_.begin(), adj_start_.end() - 1);
+    groups([&](size_t i, size_t j) {
+      for (size_t a = i; a < j; ++a)
+        for (size_t b = i; b < j; ++b)
+          if (a != b && h[a].idx / 3 != h[b].idx / 3)
+            adj_[fill[h[a].idx / 3]++] = {h[b].idx / 3, uint8_t(h[a].idx % 3), uint8_t(h[b].idx % 3),
+                                          uint8_t(h[a].from != h[b].from)};
+    });
   }
+
+  struct NeighbourRange {
+    const Neighbour* first;
+    const Neighbour* last;
+    const Neighbour* begin() const { return first; }
+    const Neighbour* end() const { return last; }
+  };
+  NeighbourRange neighbours(uint32_t t) const { return {adj_.data() + adj_start_[t], adj_.data() + adj_start_[t + 1]}; }
   std::vector<uint8_t> boundary_;
   bool manifold_ = true;  // no edge with more than two triangles
   Formats order_{};       // of the level being coded
@@ -260,19 +294,34 @@ class MeshCompressor {
   // Before coding: one value per shared vertex (the lower triangle's, the coarser one's on
   // edges between levels), corners included, so neighbours start from equal inputs.
   void unify_inputs() {
-    // corners: the value of the lowest triangle that uses the mesh vertex
-    std::vector<std::pair<uint32_t, uint64_t>> corner;  // (vertex id, position in work_)
-    corner.reserve(size_t(t_) * 3);
-    for (uint32_t t = 0; t < t_; ++t)
-      for (uint32_t c = 0; c < 3; ++c) corner.emplace_back(in_.indices[3 * t + c], start_[t] + c);
-    std::stable_sort(corner.begin(), corner.end(), [](auto& a, auto& b) { return a.first < b.first; });
-    for (size_t i = 1; i < corner.size(); ++i)
-      if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
+    // corners: the value of the lowest triangle that uses the mesh vertex (a direct table
+    // for the usual dense vertex ids, a sort otherwise)
+    uint32_t max_id = 0;
+    for (uint64_t i = 0; i < uint64_t(t_) * 3; ++i) max_id = std::max(max_id, in_.indices[i]);
+    if (uint64_t(max_id) < uint64_t(t_) * 8 + 1024) {
+      std::vector<uint64_t> first(size_t(max_id) + 1, UINT64_MAX);
+      for (uint32_t t = 0; t < t_; ++t)
+        for (uint32_t c = 0; c < 3; ++c) {
+          uint64_t& f = first[in_.indices[3 * t + c]];
+          if (f == UINT64_MAX)
+            f = start_[t] + c;
+          else
+            work_[start_[t] + c] = work_[f];
+        }
+    } else {
+      std::vector<std::pair<uint32_t, uint64_t>> corner;  // (vertex id, position in work_)
+      corner.reserve(size_t(t_) * 3);
+      for (uint32_t t = 0; t < t_; ++t)
+        for (uint32_t c = 0; c < 3; ++c) corner.emplace_back(in_.indices[3 * t + c], start_[t] + c);
+      std::stable_sort(corner.begin(), corner.end(), [](auto& a, auto& b) { return a.first < b.first; });
+      for (size_t i = 1; i < corner.size(); ++i)
+        if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
+    }
     // Edges: on a manifold mesh every edge has one source and is written once, and the
     // corners are already equal, so the triangles go in parallel (corners skipped). An edge
     // with more than two triangles makes the copies order-dependent: then in order.
     auto edges_of = [&](uint32_t t) {
-      for (const Neighbour& nb : adj_[t])
+      for (const Neighbour& nb : neighbours(t))
         if ((level(nb.tri) == level(t) && nb.tri > t) || level(nb.tri) == level(t) + 1)
           copy_edge(t, nb, work_.data(), false, manifold_);
     };
@@ -370,7 +419,7 @@ class MeshCompressor {
   }
 
   void propagate(uint32_t t) {
-    for (const Neighbour& nb : adj_[t])
+    for (const Neighbour& nb : neighbours(t))
       if (!coded_[nb.tri]) copy_edge(t, nb, dec_, true);
   }
 
@@ -401,7 +450,7 @@ class MeshCompressor {
       }
       // a same-level neighbour coded earlier in this pass whose shared edge decoded differently
       bool clash = false;
-      for (const Neighbour& nb : adj_[t])
+      for (const Neighbour& nb : neighbours(t))
         if (coded_[nb.tri] && level(nb.tri) == level(t) && !edges_agree(t, nb)) clash = true;
       if (clash) {
         repair.push_back(t);

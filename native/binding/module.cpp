@@ -67,35 +67,53 @@ nb::ndarray<nb::numpy, T> owned_array(std::vector<T>&& v, std::initializer_list<
 
 // An uninitialised array for outputs the core writes in full (no zeroing pass, no page
 // faults for bytes never touched).
+// An uninitialised output array the core writes in full. Large ones are mapped with
+// MAP_POPULATE on Linux, so the threads that fill them take no page faults in turn.
 template <class T>
 struct RawArray {
+  struct Block {
+    void* base;
+    size_t bytes;
+    bool mapped;
+  };
   T* data;
   size_t size;
-  // Large outputs go on transparent huge pages where the OS offers them (fewer page faults
-  // for the threads that fill them).
-  explicit RawArray(size_t n) : data(allocate(n)), size(n) {}
-  RawArray(const RawArray&) = delete;
-  ~RawArray() { std::free(data); }
-  nb::ndarray<nb::numpy, T> release(std::initializer_list<size_t> shape) {
-    T* p = data;
-    data = nullptr;
-    nb::capsule owner(p, [](void* q) noexcept { std::free(q); });
-    return nb::ndarray<nb::numpy, T>(p, shape, owner);
-  }
-  static T* allocate(size_t n) {
-    constexpr size_t kHuge = size_t(2) << 20;
-    const size_t bytes = std::max<size_t>(1, n * sizeof(T));
-    void* p = nullptr;
-    if (bytes >= 2 * kHuge) {
-      p = std::aligned_alloc(kHuge, (bytes + kHuge - 1) / kHuge * kHuge);
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-      if (p) madvise(p, (bytes + kHuge - 1) / kHuge * kHuge, MADV_HUGEPAGE);
-#endif
-    } else {
-      p = std::malloc(bytes);
+  Block* block;
+  explicit RawArray(size_t n)
+      : data(nullptr), size(n), block(new Block{nullptr, std::max<size_t>(1, n * sizeof(T)), false}) {
+#if defined(__linux__)
+    if (block->bytes >= (size_t(4) << 20)) {
+      void* p = mmap(nullptr, block->bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
+      if (p != MAP_FAILED) block->base = p, block->mapped = true;
     }
-    if (!p) throw std::bad_alloc();
-    return static_cast<T*>(p);
+#endif
+    if (!block->base) block->base = std::malloc(block->bytes);
+    if (!block->base) {
+      delete block;
+      throw std::bad_alloc();
+    }
+    data = static_cast<T*>(block->base);
+  }
+  RawArray(const RawArray&) = delete;
+  ~RawArray() {
+    if (block) destroy(block);
+  }
+  static void destroy(Block* b) noexcept {
+#if defined(__linux__)
+    if (b->mapped) {
+      munmap(b->base, b->bytes);
+      delete b;
+      return;
+    }
+#endif
+    std::free(b->base);
+    delete b;
+  }
+  nb::ndarray<nb::numpy, T> release(std::initializer_list<size_t> shape) {
+    Block* b = block;
+    block = nullptr;
+    nb::capsule owner(b, [](void* q) noexcept { destroy(static_cast<Block*>(q)); });
+    return nb::ndarray<nb::numpy, T>(data, shape, owner);
   }
 };
 

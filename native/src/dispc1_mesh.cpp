@@ -28,24 +28,26 @@
 namespace microbake::dispc1 {
 namespace {
 
-// A large scratch array, uninitialised, on transparent huge pages where the OS offers them:
-// tens of MB of fresh 4 KB pages cost thousands of page faults, which the threads then take
-// in turn.
+// A large scratch array, uninitialised (zero on Linux). On Linux it is mapped with MAP_POPULATE: the kernel
+// provides every page up front, in one go, instead of one page fault at a time inside the
+// parallel loops, where the threads would take them in turn.
 template <class T>
 class BigArray {
  public:
   BigArray() = default;
   BigArray(const BigArray&) = delete;
   BigArray& operator=(const BigArray&) = delete;
-  ~BigArray() { std::free(data_); }
+  ~BigArray() { release(); }
   void allocate(size_t count) {
-    std::free(data_);
-    constexpr size_t kHuge = size_t(2) << 20;
-    const size_t bytes = std::max<size_t>(kHuge, (count * sizeof(T) + kHuge - 1) / kHuge * kHuge);
-    data_ = static_cast<T*>(std::aligned_alloc(kHuge, bytes));
+    release();
+    bytes_ = std::max<size_t>(1, count * sizeof(T));
+#if defined(__linux__)
+    void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+    data_ = static_cast<T*>(p);
+#else
+    data_ = static_cast<T*>(std::malloc(bytes_));
     if (!data_) throw std::bad_alloc();
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    madvise(data_, bytes, MADV_HUGEPAGE);
 #endif
     size_ = count;
   }
@@ -56,8 +58,17 @@ class BigArray {
   const T& operator[](size_t i) const { return data_[i]; }
 
  private:
+  void release() {
+    if (!data_) return;
+#if defined(__linux__)
+    munmap(data_, bytes_);
+#else
+    std::free(data_);
+#endif
+    data_ = nullptr;
+  }
   T* data_ = nullptr;
-  size_t size_ = 0;
+  size_t size_ = 0, bytes_ = 0;
 };
 
 template <class Fn>
@@ -203,8 +214,10 @@ class MeshCompressor {
       }
     });
     constrained_.allocate(total);
+#if !defined(__linux__)  // fresh anonymous mappings are zero already
     parallel_for(t_, opt_.threads,
                  [&](uint32_t t) { std::memset(constrained_.data() + start_[t], 0, start_[t + 1] - start_[t]); });
+#endif
   }
 
   void build_adjacency() {

@@ -74,7 +74,9 @@ system-test-deps: system-deps
 
 # The editable install rebuilds the extension when native/ changed since the last build.
 python-deps: system-deps $(VENV)/.installed
-$(VENV)/.installed: pyproject.toml $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null)
+# (Python files too: the editable install maps the files it saw, so a new module needs it.)
+$(VENV)/.installed: pyproject.toml $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null) \
+  $(shell find api service worker native/python -name '*.py' -o -name '*.pyi' 2>/dev/null)
 	[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.4"

@@ -90,7 +90,7 @@ def test_build_read_build(args: dict[str, Any]) -> None:
     assert f.values is not None and f.triangles is not None
     assert np.array_equal(f.values.reshape(-1), np.asarray(args["values"]).reshape(-1))
     assert [tuple(t) for t in f.triangles.tolist()] == [tuple(t) for t in args["triangles"]]
-    assert (f.size == len(data) and len(data) % 4 == 0) or True
+    assert f.size == len(data)
     # building again from what was read gives the same bytes
     again = bary.build(
         values=f.values,

@@ -101,7 +101,7 @@ def _read_uncompressed(f: bary.BaryFile) -> tuple[_Triangles, str]:
         raise DmmError("the input is already DispC1-compressed (use `microbake dmm decompress`)")
     if vi.format not in (*_UNORM_MAX, F.R32_SFLOAT) or vi.frequency != bary.ValueFrequency.PER_VERTEX:
         raise DmmError(
-            f"values are {bary._format_name(vi.format)}, frequency {vi.frequency}: expected per-vertex "
+            f"values are format {vi.format}, frequency {vi.frequency}: expected per-vertex "
             "R11_UNORM_PACK16, R16_UNORM, R8_UNORM or R32_SFLOAT displacement"
         )
     layout = "umajor" if vi.layout == bary.ValueLayout.UMAJOR else "bird"

@@ -9,17 +9,16 @@
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <new>
 #include <string>
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 #include <tuple>
 #include <vector>
 
 #include "microbake/bary.h"
 #include "microbake/bird_curve.h"
 #include "microbake/dispc1.h"
+#include "microbake/pages.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -65,29 +64,20 @@ nb::ndarray<nb::numpy, T> owned_array(std::vector<T>&& v, std::initializer_list<
   return nb::ndarray<nb::numpy, T>(heap->data(), shape, owner);
 }
 
-// An uninitialised array for outputs the core writes in full (no zeroing pass, no page
-// faults for bytes never touched).
-// An uninitialised output array the core writes in full. Large ones are mapped with
-// MAP_POPULATE on Linux, so the threads that fill them take no page faults in turn.
+// An output array the core fills, from microbake::allocate_pages: large ones come on
+// populated huge pages, so the threads that fill them take no page faults in turn.
 template <class T>
 struct RawArray {
   struct Block {
     void* base;
     size_t bytes;
-    bool mapped;
   };
   T* data;
   size_t size;
   Block* block;
-  explicit RawArray(size_t n)
-      : data(nullptr), size(n), block(new Block{nullptr, std::max<size_t>(1, n * sizeof(T)), false}) {
-#if defined(__linux__)
-    if (block->bytes >= (size_t(4) << 20)) {
-      void* p = mmap(nullptr, block->bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
-      if (p != MAP_FAILED) block->base = p, block->mapped = true;
-    }
-#endif
-    if (!block->base) block->base = std::malloc(block->bytes);
+  explicit RawArray(size_t n, uint32_t threads = 1)
+      : data(nullptr), size(n), block(new Block{nullptr, std::max<size_t>(1, n * sizeof(T))}) {
+    block->base = mb::allocate_pages(block->bytes, threads);
     if (!block->base) {
       delete block;
       throw std::bad_alloc();
@@ -99,14 +89,7 @@ struct RawArray {
     if (block) destroy(block);
   }
   static void destroy(Block* b) noexcept {
-#if defined(__linux__)
-    if (b->mapped) {
-      munmap(b->base, b->bytes);
-      delete b;
-      return;
-    }
-#endif
-    std::free(b->base);
+    mb::release_pages(b->base, b->bytes);
     delete b;
   }
   nb::ndarray<nb::numpy, T> release(std::initializer_list<size_t> shape) {
@@ -493,12 +476,13 @@ NB_MODULE(_native, m) {
         dispc1::CompressOptions opt{min_psnr,          max_error, formats,
                                     lossless_boundary, threads,   dispc1::Strategy(strategy)};
         const uint64_t bound = dispc1::compressed_bound(levels.data(), uint32_t(t), formats);
-        RawArray<uint8_t> data(bound);
+        // the bound is far above the usual size and the bytes are copied out: not populated
+        std::unique_ptr<uint8_t[]> data(new uint8_t[bound]);
         RawArray<uint32_t> byte_offsets(t);
-        RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
+        RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0), threads);
         if (offsets || values.shape(0) != needed)  // values outside every triangle pass through
           std::memcpy(decoded.data, values.data(), values.shape(0) * sizeof(uint16_t));
-        dispc1::MeshOutput out{data.data, bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};
+        dispc1::MeshOutput out{data.get(), bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};
         std::vector<uint32_t> conflicts(2 * 64);
         dispc1::MeshResult r;
         {
@@ -519,7 +503,7 @@ NB_MODULE(_native, m) {
           for (uint32_t f = 1; f <= 3; ++f)
             if (r.histogram[l][f]) hist.append(nb::make_tuple(r.histogram[l][f], l, f));
         const size_t nd = decoded.size;
-        return nb::make_tuple(nb::bytes(data.data, r.data_size), byte_offsets.release({t}), block_formats.release({t}),
+        return nb::make_tuple(nb::bytes(data.get(), r.data_size), byte_offsets.release({t}), block_formats.release({t}),
                               min_max.release({t, 2}), decoded.release({nd}), hist, r.edge_mismatches, r.gate_failures);
       },
       "indices"_a, "levels"_a, "values"_a, "value_offsets"_a.none(), "layout"_a, "min_psnr"_a, "max_error"_a,

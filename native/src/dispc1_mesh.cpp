@@ -16,39 +16,30 @@
 #include <cstring>
 #include <memory>
 #include <new>
-#include <thread>
 #include <vector>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
-
 #include "dispc1_tables.h"
+#include "microbake/pages.h"
+#include "workers.h"
 
 namespace microbake::dispc1 {
 namespace {
 
-// A large scratch array, uninitialised (zero on Linux). On Linux it is mapped with MAP_POPULATE: the kernel
-// provides every page up front, in one go, instead of one page fault at a time inside the
-// parallel loops, where the threads would take them in turn.
+// A scratch array, zero-filled, from allocate_pages (large ones on populated huge pages, so
+// the parallel loops that fill them take no page faults).
 template <class T>
 class BigArray {
  public:
   BigArray() = default;
   BigArray(const BigArray&) = delete;
   BigArray& operator=(const BigArray&) = delete;
-  ~BigArray() { release(); }
-  void allocate(size_t count) {
-    release();
+  ~BigArray() { release_pages(data_, bytes_); }
+  void allocate(size_t count, uint32_t threads) {
+    release_pages(data_, bytes_);
+    data_ = nullptr;
     bytes_ = std::max<size_t>(1, count * sizeof(T));
-#if defined(__linux__)
-    void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
-    if (p == MAP_FAILED) throw std::bad_alloc();
-    data_ = static_cast<T*>(p);
-#else
-    data_ = static_cast<T*>(std::malloc(bytes_));
+    data_ = static_cast<T*>(allocate_pages(bytes_, threads));
     if (!data_) throw std::bad_alloc();
-#endif
     size_ = count;
   }
   T* data() { return data_; }
@@ -58,39 +49,9 @@ class BigArray {
   const T& operator[](size_t i) const { return data_[i]; }
 
  private:
-  void release() {
-    if (!data_) return;
-#if defined(__linux__)
-    munmap(data_, bytes_);
-#else
-    std::free(data_);
-#endif
-    data_ = nullptr;
-  }
   T* data_ = nullptr;
   size_t size_ = 0, bytes_ = 0;
 };
-
-template <class Fn>
-void parallel_for(uint32_t count, uint32_t threads, Fn&& fn) {
-  if (threads <= 1 || count < 2) {
-    for (uint32_t i = 0; i < count; ++i) fn(i);
-    return;
-  }
-  // Chunks of consecutive items keep the shared counter and the output cache lines quiet.
-  const uint32_t chunk = std::max<uint32_t>(1, std::min<uint32_t>(64, count / (threads * 8)));
-  std::atomic<uint32_t> next{0};
-  auto work = [&] {
-    for (uint32_t b; (b = next.fetch_add(chunk, std::memory_order_relaxed)) < count;)
-      for (uint32_t i = b, e = std::min(count, b + chunk); i < e; ++i) fn(i);
-  };
-  std::vector<std::thread> pool;
-  const uint32_t extra = std::min(threads, count) - 1;
-  pool.reserve(extra);
-  for (uint32_t t = 0; t < extra; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-}
 
 // Bird indices of the N+1 vertices of edge e of a level-L triangle, from its first corner.
 inline const uint16_t* edge_vertices(uint32_t level, uint32_t e) {
@@ -122,10 +83,14 @@ Formats format_order(uint32_t level, uint32_t allowed) {
   return f;
 }
 
+// Per-triangle loops that only copy or compare edges go parallel from this many triangles
+// per thread.
+constexpr uint32_t kCheapGrain = 2048;
+
 class MeshCompressor {
  public:
   MeshCompressor(const MeshInput& in, const CompressOptions& opt, const MeshOutput& out)
-      : in_(in), opt_(opt), out_(out), t_(in.triangle_count) {}
+      : in_(in), opt_(opt), out_(out), t_(in.triangle_count), workers_(opt.threads) {}
 
   MeshResult run(uint32_t* conflicts, uint32_t conflict_capacity) {
     MeshResult r{};
@@ -133,11 +98,27 @@ class MeshCompressor {
     for (uint32_t t = 0; t < t_; ++t)
       if (in_.levels[t] > kMaxLevel) return r.status = MeshStatus::BadLevel, r;
     mse_limit_ = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
-    load_inputs();
-    uint32_t too_big = 0;
-    for (uint64_t i = 0; i < work_.size(); ++i) too_big |= uint32_t(work_[i] > 2047);
-    if (too_big) return r.status = MeshStatus::BadValue, r;
-    build_adjacency();
+
+    // The neighbour table needs only the indices: one thread builds it while the others copy
+    // the values in.
+    allocate_values();
+    bool values_ok = true;
+    if (workers_.threads() == 1) {
+      values_ok = load_values(0, t_);
+      build_adjacency();
+    } else {
+      const uint32_t pieces = workers_.threads() * 8;
+      std::atomic<bool> too_big{false};
+      workers_.parallel_for(pieces + 1, [&](uint32_t i) {
+        if (i == 0)
+          build_adjacency();
+        else if (!load_values(uint32_t(uint64_t(t_) * (i - 1) / pieces), uint32_t(uint64_t(t_) * i / pieces)))
+          too_big.store(true, std::memory_order_relaxed);
+      });
+      values_ok = !too_big.load();
+    }
+
+    if (!values_ok) return r.status = MeshStatus::BadValue, r;
     for (uint32_t t = 0; t < t_; ++t)
       for (const Neighbour& nb : neighbours(t))
         if (nb.tri > t && std::abs(int(in_.levels[t]) - int(in_.levels[nb.tri])) > 1) {
@@ -152,6 +133,9 @@ class MeshCompressor {
     if (opt_.lossless_boundary) constrain_boundaries();
 
     coded_.assign(t_, 0);
+    passing_.assign(t_, 0);
+    edge_dec_.allocate(3 * size_t(t_) * kEdgeStride, workers_.threads());
+    disagree_.assign(adj_.size(), 0);
     format_.assign(t_, 0);
     slot_.assign(t_, nullptr);
     // Decoded values straight into the caller's buffer when it has the same layout.
@@ -159,9 +143,10 @@ class MeshCompressor {
     if (direct_) {
       dec_ = out_.decoded;
     } else {
-      decoded_.allocate(work_.size());
+      decoded_.allocate(work_.size(), workers_.threads());
       dec_ = decoded_.data();
     }
+
     for (uint32_t level = 0; level <= kMaxLevel; ++level) {
       std::vector<uint32_t> pending;
       for (uint32_t t = 0; t < t_; ++t)
@@ -179,6 +164,7 @@ class MeshCompressor {
   const CompressOptions& opt_;
   const MeshOutput& out_;
   uint32_t t_;
+  microbake::detail::Workers workers_;
   std::vector<uint64_t> start_;    // per triangle: first value in work_ / decoded_
   BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
   BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
@@ -186,6 +172,10 @@ class MeshCompressor {
   std::vector<Neighbour> adj_;  // neighbours of t at adj_start_[t] .. adj_start_[t + 1]
   std::vector<uint32_t> adj_start_;
   std::vector<uint8_t> coded_, format_;
+  static constexpr size_t kEdgeStride = 33;  // edge vertices at level 5
+  BigArray<uint16_t> edge_dec_;              // per triangle edge: its decoded vertices, first corner first
+  std::vector<uint8_t> passing_;             // per triangle: passed the current pass's encode
+  std::vector<uint8_t> disagree_;            // per adjacency entry: the shared edge decodes differently
   // Encoded bytes: each pass has a buffer of its pending triangles x the format's size (so
   // memory is touched only for what gets encoded); slot_[t] is t's latest attempt.
   std::vector<std::unique_ptr<BigArray<uint8_t>>> pass_buffers_;
@@ -196,55 +186,75 @@ class MeshCompressor {
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
 
-  void load_inputs() {
+  // The value arrays, by triangle (start_), zero-filled.
+  void allocate_values() {
     start_.resize(t_ + 1);
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    work_.allocate(total);
-    parallel_for(t_, opt_.threads, [&](uint32_t t) {
+    work_.allocate(total, workers_.threads());
+    constrained_.allocate(total, workers_.threads());
+  }
+
+  // Copies the inputs of triangles [first, last) into work_ (bird order); false when a value
+  // exceeds UNORM11.
+  bool load_values(uint32_t first, uint32_t last) {
+    uint16_t hi = 0;
+    for (uint32_t t = first; t < last; ++t) {
       const uint32_t n = vertex_count(level(t));
       const uint16_t* src = in_.values + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
       uint16_t* dst = work_.data() + start_[t];
       if (in_.layout == Layout::BirdCurve) {
-        std::memcpy(dst, src, n * sizeof(uint16_t));
+        for (uint32_t i = 0; i < n; ++i) dst[i] = src[i], hi = std::max(hi, src[i]);
       } else {
         const uint16_t* order = detail::kOrders[level(t)].bird_of_umajor;
-        for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i];
+        for (uint32_t i = 0; i < n; ++i) dst[order[i]] = src[i], hi = std::max(hi, src[i]);
       }
-    });
-    constrained_.allocate(total);
-#if !defined(__linux__)  // fresh anonymous mappings are zero already
-    parallel_for(t_, opt_.threads,
-                 [&](uint32_t t) { std::memset(constrained_.data() + start_[t], 0, start_[t + 1] - start_[t]); });
-#endif
+    }
+    return hi <= 2047;
   }
 
   void build_adjacency() {
-    // Half-edges keyed by their vertex pair, sorted (two halves in parallel, then merged: the
-    // order is total, so the result does not depend on the threads), then grouped into a
-    // compact neighbour table.
+    // Half-edges ordered by their vertex pair, then by triangle and edge, and grouped into a
+    // compact neighbour table. Dense vertex ids (the usual case) go through a counting sort
+    // on the lower id, then a sort of each (short) bucket; other ids through one sort. The
+    // order is total either way, so the table does not depend on anything but the input.
     struct HalfEdge {
       uint64_t key;  // lo << 32 | hi
       uint32_t idx;  // 3 * triangle + edge
       uint32_t from;
       bool operator<(const HalfEdge& o) const { return key != o.key ? key < o.key : idx < o.idx; }
     };
+    uint32_t max_id = 0;
+    for (uint64_t i = 0; i < uint64_t(t_) * 3; ++i) max_id = std::max(max_id, in_.indices[i]);
+    auto half_edges = [&](auto&& emit) {
+      for (uint32_t t = 0; t < t_; ++t)
+        for (uint32_t e = 0; e < 3; ++e) {
+          const uint32_t a = in_.indices[3 * t + e], b = in_.indices[3 * t + (e + 1) % 3];
+          if (a != b) emit(HalfEdge{(uint64_t(std::min(a, b)) << 32) | std::max(a, b), 3 * t + e, a});
+        }
+    };
     std::vector<HalfEdge> h;
-    h.reserve(size_t(t_) * 3);
-    for (uint32_t t = 0; t < t_; ++t)
-      for (uint32_t e = 0; e < 3; ++e) {
-        const uint32_t a = in_.indices[3 * t + e], b = in_.indices[3 * t + (e + 1) % 3];
-        if (a == b) continue;
-        h.push_back({(uint64_t(std::min(a, b)) << 32) | std::max(a, b), 3 * t + e, a});
-      }
-    const auto mid = h.begin() + std::ptrdiff_t(h.size() / 2);
-    if (opt_.threads > 1 && h.size() > 4096) {
-      std::thread other([&] { std::sort(mid, h.end()); });
-      std::sort(h.begin(), mid);
-      other.join();
-      std::inplace_merge(h.begin(), mid, h.end());
+    dense_ids_ = uint64_t(max_id) < uint64_t(t_) * 8 + 1024;
+    if (dense_ids_) {
+      // and each vertex's first corner, whose value the others take (unify_inputs)
+      corner_source_.assign(size_t(max_id) + 1, UINT64_MAX);
+      for (uint32_t t = 0; t < t_; ++t)
+        for (uint32_t c = 0; c < 3; ++c) {
+          uint64_t& f = corner_source_[in_.indices[3 * t + c]];
+          if (f == UINT64_MAX) f = start_[t] + c;
+        }
+      std::vector<uint32_t> bucket(size_t(max_id) + 2, 0);
+      half_edges([&](const HalfEdge& x) { ++bucket[(x.key >> 32) + 1]; });
+      for (size_t i = 1; i < bucket.size(); ++i) bucket[i] += bucket[i - 1];
+      h.resize(bucket.back());
+      std::vector<uint32_t> fill(bucket.begin(), bucket.end() - 1);
+      half_edges([&](const HalfEdge& x) { h[fill[x.key >> 32]++] = x; });
+      for (size_t b = 0; b + 1 < bucket.size(); ++b)
+        if (bucket[b + 1] - bucket[b] > 1) std::sort(h.begin() + bucket[b], h.begin() + bucket[b + 1]);
     } else {
+      h.reserve(size_t(t_) * 3);
+      half_edges([&](const HalfEdge& x) { h.push_back(x); });
       std::sort(h.begin(), h.end());
     }
     boundary_.assign(size_t(t_) * 3, 0);
@@ -284,9 +294,11 @@ class MeshCompressor {
   };
   NeighbourRange neighbours(uint32_t t) const { return {adj_.data() + adj_start_[t], adj_.data() + adj_start_[t + 1]}; }
   std::vector<uint8_t> boundary_;
-  bool manifold_ = true;  // no edge with more than two triangles
-  Formats order_{};       // of the level being coded
-  double mse_limit_ = 0;  // the PSNR gate as a weighted-MSE bound
+  bool dense_ids_ = false;               // vertex ids below 8 per triangle: direct tables
+  std::vector<uint64_t> corner_source_;  // dense ids: per vertex, its first corner in work_
+  bool manifold_ = true;                 // no edge with more than two triangles
+  Formats order_{};                      // of the level being coded
+  double mse_limit_ = 0;                 // the PSNR gate as a weighted-MSE bound
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
@@ -309,18 +321,16 @@ class MeshCompressor {
   void unify_inputs() {
     // corners: the value of the lowest triangle that uses the mesh vertex (a direct table
     // for the usual dense vertex ids, a sort otherwise)
-    uint32_t max_id = 0;
-    for (uint64_t i = 0; i < uint64_t(t_) * 3; ++i) max_id = std::max(max_id, in_.indices[i]);
-    if (uint64_t(max_id) < uint64_t(t_) * 8 + 1024) {
-      std::vector<uint64_t> first(size_t(max_id) + 1, UINT64_MAX);
-      for (uint32_t t = 0; t < t_; ++t)
-        for (uint32_t c = 0; c < 3; ++c) {
-          uint64_t& f = first[in_.indices[3 * t + c]];
-          if (f == UINT64_MAX)
-            f = start_[t] + c;
-          else
-            work_[start_[t] + c] = work_[f];
-        }
+    if (dense_ids_) {  // the sources never change, so the triangles gather in parallel
+      workers_.parallel_for(
+          t_,
+          [&](uint32_t t) {
+            for (uint32_t c = 0; c < 3; ++c) {
+              const uint64_t f = corner_source_[in_.indices[3 * t + c]];
+              if (f != start_[t] + c) work_[start_[t] + c] = work_[f];
+            }
+          },
+          kCheapGrain);
     } else {
       std::vector<std::pair<uint32_t, uint64_t>> corner;  // (vertex id, position in work_)
       corner.reserve(size_t(t_) * 3);
@@ -339,7 +349,7 @@ class MeshCompressor {
           copy_edge(t, nb, work_.data(), false, manifold_);
     };
     if (manifold_) {
-      parallel_for(t_, opt_.threads, edges_of);
+      workers_.parallel_for(t_, edges_of, kCheapGrain);
     } else {
       for (uint32_t t = 0; t < t_; ++t) edges_of(t);
     }
@@ -366,8 +376,22 @@ class MeshCompressor {
     detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, slot_[t], dec, &aborted);
     if (aborted) return false;
     const uint8_t* con = constrained_.data() + start_[t];
-    uint32_t missed = 0;  // no early exit: the loop vectorizes
-    for (uint32_t i = 0; i < n; ++i) missed |= con[i] & uint32_t(dec[i] != w[i]);
+    uint32_t missed = 0;  // no early exit: the loops vectorize
+    uint16_t lo = 2047, hi = 0;
+    for (uint32_t i = 0; i < n; ++i) {
+      missed |= con[i] & uint32_t(dec[i] != w[i]);
+      lo = std::min(lo, dec[i]);
+      hi = std::max(hi, dec[i]);
+    }
+    // the last attempt on a triangle is the one it keeps, so its min/max are the output's
+    out_.min_max[2 * t] = lo;
+    out_.min_max[2 * t + 1] = hi;
+    // and its decoded edges, side by side, for the clash test (edges_agree)
+    for (uint32_t e = 0; e < 3; ++e) {
+      const uint16_t* ev = edge_vertices(lv, e);
+      uint16_t* copy = edge_dec_.data() + (3 * size_t(t) + e) * kEdgeStride;
+      for (uint32_t i = 0; i <= (1u << lv); ++i) copy[i] = dec[ev[i]];
+    }
     return missed == 0;
   }
 
@@ -436,24 +460,39 @@ class MeshCompressor {
       if (!coded_[nb.tri]) copy_edge(t, nb, dec_, true);
   }
 
+  // Same-level neighbours: from the edge copies of their latest attempts.
   bool edges_agree(uint32_t t, const Neighbour& nb) const {
-    const uint16_t* mine = edge_vertices(level(t), nb.edge);
-    const uint16_t* theirs = edge_vertices(level(nb.tri), nb.other_edge);
+    const uint16_t* mine = edge_dec_.data() + (3 * size_t(t) + nb.edge) * kEdgeStride;
+    const uint16_t* theirs = edge_dec_.data() + (3 * size_t(nb.tri) + nb.other_edge) * kEdgeStride;
     const uint32_t n = 1u << level(t);
-    for (uint32_t i = 0; i <= n; ++i) {
-      const uint32_t j = nb.reversed ? n - i : i;
-      if (dec_[start_[t] + mine[i]] != dec_[start_[nb.tri] + theirs[j]]) return false;
-    }
-    return true;
+    uint32_t differ = 0;
+    for (uint32_t i = 0; i <= n; ++i) differ |= mine[i] ^ theirs[nb.reversed ? n - i : i];
+    return differ == 0;
   }
 
   std::vector<uint32_t> pass(const std::vector<uint32_t>& pending, BlockFormat f, bool last, MeshResult& r) {
     const uint32_t size = triangle_bytes(f, level(pending[0]));
     pass_buffers_.push_back(std::make_unique<BigArray<uint8_t>>());
-    pass_buffers_.back()->allocate(pending.size() * size_t(size));
+    pass_buffers_.back()->allocate(pending.size() * size_t(size), workers_.threads());
     for (size_t i = 0; i < pending.size(); ++i) slot_[pending[i]] = pass_buffers_.back()->data() + i * size;
     std::vector<uint8_t> ok(pending.size(), 0);
-    parallel_for(uint32_t(pending.size()), opt_.threads, [&](uint32_t i) { ok[i] = try_format(pending[i], f); });
+    workers_.parallel_for(uint32_t(pending.size()), [&](uint32_t i) { ok[i] = try_format(pending[i], f); });
+    // Which shared edges decode differently, for every same-level neighbour that is or may
+    // become coded before t in the sweep below (coded already, or passing this pass): in
+    // parallel, as the decoded values do not change during the sweep.
+    for (size_t i = 0; i < pending.size(); ++i) passing_[pending[i]] = ok[i];
+    workers_.parallel_for(
+        uint32_t(pending.size()),
+        [&](uint32_t i) {
+          if (!ok[i]) return;
+          const uint32_t t = pending[i];
+          for (uint32_t k = adj_start_[t]; k < adj_start_[t + 1]; ++k) {
+            const Neighbour& nb = adj_[k];
+            disagree_[k] = (coded_[nb.tri] || passing_[nb.tri]) && level(nb.tri) == level(t) && !edges_agree(t, nb);
+          }
+        },
+        kCheapGrain);
+    for (size_t i = 0; i < pending.size(); ++i) passing_[pending[i]] = 0;
     std::vector<uint32_t> passed, repair, rest;
     for (size_t i = 0; i < pending.size(); ++i) {
       const uint32_t t = pending[i];
@@ -463,8 +502,7 @@ class MeshCompressor {
       }
       // a same-level neighbour coded earlier in this pass whose shared edge decoded differently
       bool clash = false;
-      for (const Neighbour& nb : neighbours(t))
-        if (coded_[nb.tri] && level(nb.tri) == level(t) && !edges_agree(t, nb)) clash = true;
+      for (uint32_t k = adj_start_[t]; k < adj_start_[t + 1]; ++k) clash |= coded_[adj_[k].tri] && disagree_[k];
       if (clash) {
         repair.push_back(t);
         continue;
@@ -524,27 +562,27 @@ class MeshCompressor {
       return r;
     }
     for (uint32_t t = 0; t < t_; ++t) ++r.histogram[level(t)][format_[t]];
-    parallel_for(t_, opt_.threads, [&](uint32_t t) {
-      const BlockFormat f = BlockFormat(format_[t]);
-      const uint32_t lv = level(t), n = vertex_count(lv);
-      const uint64_t gap_from = t ? offsets[t - 1] + triangle_bytes(BlockFormat(format_[t - 1]), level(t - 1)) : 0;
-      std::memset(out_.data + gap_from, 0, offsets[t] - gap_from);  // alignment padding is zero
-      std::memcpy(out_.data + offsets[t], slot_[t], triangle_bytes(f, lv));
-      out_.byte_offsets[t] = uint32_t(offsets[t]);
-      out_.block_formats[t] = uint16_t(f);
-      const uint16_t* dec = dec_ + start_[t];
-      const auto [mn, mx] = std::minmax_element(dec, dec + n);
-      out_.min_max[2 * t] = *mn;
-      out_.min_max[2 * t + 1] = *mx;
-      if (!out_.decoded || direct_) return;
-      uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
-      if (in_.layout == Layout::BirdCurve) {
-        std::memcpy(dst, dec, n * sizeof(uint16_t));
-      } else {
-        const uint16_t* order = detail::kOrders[lv].bird_of_umajor;
-        for (uint32_t i = 0; i < n; ++i) dst[i] = dec[order[i]];
-      }
-    });
+    workers_.parallel_for(
+        t_,
+        [&](uint32_t t) {
+          const BlockFormat f = BlockFormat(format_[t]);
+          const uint32_t lv = level(t), n = vertex_count(lv);
+          const uint64_t gap_from = t ? offsets[t - 1] + triangle_bytes(BlockFormat(format_[t - 1]), level(t - 1)) : 0;
+          std::memset(out_.data + gap_from, 0, offsets[t] - gap_from);  // alignment padding is zero
+          std::memcpy(out_.data + offsets[t], slot_[t], triangle_bytes(f, lv));
+          out_.byte_offsets[t] = uint32_t(offsets[t]);
+          out_.block_formats[t] = uint16_t(f);
+          if (!out_.decoded || direct_) return;
+          const uint16_t* dec = dec_ + start_[t];
+          uint16_t* dst = out_.decoded + (in_.value_offsets ? in_.value_offsets[t] : start_[t]);
+          if (in_.layout == Layout::BirdCurve) {
+            std::memcpy(dst, dec, n * sizeof(uint16_t));
+          } else {
+            const uint16_t* order = detail::kOrders[lv].bird_of_umajor;
+            for (uint32_t i = 0; i < n; ++i) dst[i] = dec[order[i]];
+          }
+        },
+        kCheapGrain);
     r.data_size = offset;
     r.status = MeshStatus::Ok;
     return r;
@@ -582,7 +620,8 @@ void decompress_mesh(uint32_t triangle_count, const uint8_t* levels, const uint8
     for (uint32_t t = 0; t < triangle_count; ++t) starts[t] = s, s += vertex_count(levels[t]);
     value_offsets = starts.data();
   }
-  parallel_for(triangle_count, threads, [&](uint32_t t) {
+  microbake::detail::Workers workers(threads);
+  workers.parallel_for(triangle_count, [&](uint32_t t) {
     decode_triangle(BlockFormat(block_formats[t]), levels[t], data + byte_offsets[t], layout,
                     values + value_offsets[t]);
   });

@@ -1,0 +1,24 @@
+// Large zero-filled buffers for arrays that parallel loops fill.
+//
+// A fresh buffer of many 4 KiB pages costs one page fault per page on first touch; inside
+// a parallel loop the threads take those faults in turn, and serially the kernel zeroes
+// one page per fault. On Linux, buffers of 4 MiB and more are mapped 2 MiB-aligned with
+// transparent huge pages requested (MADV_HUGEPAGE) and populated up front
+// (MADV_POPULATE_WRITE, or one touch per page on kernels without it): a 64 MiB buffer costs
+// about 4 ms instead of 16 ms here, and its later passes take fewer TLB misses. Smaller
+// buffers come from calloc. Both are zero-filled.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace microbake {
+
+// `bytes` zero-filled bytes (at least one), or nullptr when out of memory; up to `threads`
+// threads populate a large buffer.
+void* allocate_pages(size_t bytes, uint32_t threads = 1);
+
+// Releases what allocate_pages(bytes) returned; `bytes` must be the same value.
+void release_pages(void* p, size_t bytes);
+
+}  // namespace microbake

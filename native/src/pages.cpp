@@ -1,0 +1,79 @@
+// Zero-filled buffers backed by populated (huge) pages: see pages.h.
+
+#include "microbake/pages.h"
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdlib>
+#include <thread>
+#include <vector>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+namespace microbake {
+namespace {
+
+constexpr size_t kMapThreshold = size_t(4) << 20;
+constexpr size_t kHuge = size_t(2) << 20;
+
+size_t mapped_bytes(size_t bytes) {
+  return (bytes + kHuge - 1) / kHuge * kHuge;
+}
+
+}  // namespace
+
+void* allocate_pages(size_t bytes, uint32_t threads) {
+  if (bytes == 0) bytes = 1;
+#if defined(__linux__)
+  if (bytes >= kMapThreshold) {
+    // Over-map by one huge page, then trim to a 2 MiB-aligned range so every page of it can
+    // be a huge page.
+    const size_t len = mapped_bytes(bytes);
+    void* raw = mmap(nullptr, len + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (raw == MAP_FAILED) return nullptr;
+    const uintptr_t base = reinterpret_cast<uintptr_t>(raw);
+    const uintptr_t aligned = (base + kHuge - 1) / kHuge * kHuge;
+    if (aligned > base) munmap(raw, aligned - base);
+    const uintptr_t end = base + len + kHuge;
+    if (end > aligned + len) munmap(reinterpret_cast<void*>(aligned + len), end - (aligned + len));
+    void* p = reinterpret_cast<void*>(aligned);
+#if defined(MADV_HUGEPAGE)
+    madvise(p, len, MADV_HUGEPAGE);  // advisory: without THP the pages stay 4 KiB
+#endif
+    // The kernel zeroes the pages as it populates them: `threads` share that work.
+    const size_t pieces = std::min<size_t>(std::max<uint32_t>(threads, 1), len / kHuge);
+    auto populate = [p, len, pieces](size_t k) {
+      char* from = static_cast<char*>(p) + len / kHuge * k / pieces * kHuge;
+      char* to = static_cast<char*>(p) + len / kHuge * (k + 1) / pieces * kHuge;
+#if defined(MADV_POPULATE_WRITE)
+      if (madvise(from, size_t(to - from), MADV_POPULATE_WRITE) == 0) return;
+#endif
+      // Kernels before 5.14: touch one byte per page (the mapping is zero already).
+      volatile char* c = from;
+      for (size_t i = 0; i < size_t(to - from); i += 4096) c[i] = 0;
+    };
+    std::vector<std::thread> helpers;
+    for (size_t k = 1; k < pieces; ++k) helpers.emplace_back(populate, k);
+    populate(0);
+    for (auto& h : helpers) h.join();
+    return p;
+  }
+#endif
+  return std::calloc(1, bytes);
+}
+
+void release_pages(void* p, size_t bytes) {
+  if (!p) return;
+  if (bytes == 0) bytes = 1;
+#if defined(__linux__)
+  if (bytes >= kMapThreshold) {
+    munmap(p, mapped_bytes(bytes));
+    return;
+  }
+#endif
+  std::free(p);
+}
+
+}  // namespace microbake

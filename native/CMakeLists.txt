@@ -31,6 +31,7 @@ add_library(microbake_core STATIC
   src/dispc1_encode.cpp
   src/dispc1_mesh.cpp
   src/pages.cpp
+  src/omm_bake.cpp
 )
 target_include_directories(microbake_core PUBLIC include)
 target_compile_options(microbake_core PRIVATE ${MICROBAKE_WARNINGS})

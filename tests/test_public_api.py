@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from microbake import bary, dispc1, dmm, grid
+from microbake import bary, dispc1, dmm, grid, omm
 
 BARY = {
     "GROUP_DTYPE",
@@ -75,6 +75,14 @@ def test_dispc1_and_dmm_public_api() -> None:
     }  # fmt: skip
     assert set(dmm.__all__) == {"DmmError", "compress_bary", "decompress_bary", "read_obj_triangles"}
     assert all(hasattr(dispc1, n) for n in dispc1.__all__) and all(hasattr(dmm, n) for n in dmm.__all__)
+
+
+def test_omm_public_api() -> None:
+    assert set(omm.__all__) == {
+        "ADDRESS_MODES", "DESCRIPTOR_DTYPE", "MAX_LEVEL", "USAGE_DTYPE", "Bake", "OmmError", "State",
+        "alpha_ranges", "auto_levels", "bake", "block_bytes", "decode_block", "to_bary",
+    }  # fmt: skip
+    assert all(hasattr(omm, n) for n in omm.__all__)
 
 
 def test_namespaced_import_names() -> None:

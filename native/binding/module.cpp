@@ -18,6 +18,7 @@
 #include "microbake/bary.h"
 #include "microbake/bird_curve.h"
 #include "microbake/dispc1.h"
+#include "microbake/omm.h"
 #include "microbake/pages.h"
 
 namespace nb = nanobind;
@@ -32,6 +33,9 @@ using Bytes = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::
 using U32 = nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using U64 = nb::ndarray<const uint64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using U16 = nb::ndarray<const uint16_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using F32 = nb::ndarray<const float, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using F64 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Image2D = nb::ndarray<const float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
 void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
@@ -204,6 +208,49 @@ void check_values(const U16& values, size_t count) {
         ("expected " + std::to_string(count) + " values, got " + std::to_string(values.shape(0))).c_str());
   for (size_t i = 0; i < count; ++i)
     if (values.data()[i] > 2047) throw nb::value_error("UNORM11 values must be at most 2047");
+}
+
+}  // namespace
+
+namespace {
+namespace omm = microbake::omm;
+
+// (cutoff, compare, opaque_above, filter, address_u, address_v, border_alpha, format,
+//  promotion, special_indices, dedup, threads)
+using OmmOptions =
+    std::tuple<float, uint32_t, bool, uint32_t, uint32_t, uint32_t, float, uint32_t, uint32_t, bool, bool, uint32_t>;
+
+omm::BakeOptions omm_options(const OmmOptions& o) {
+  omm::BakeOptions opt;
+  opt.cutoff = std::get<0>(o);
+  if (std::get<1>(o) > 1) throw nb::value_error("compare is 0 (>) or 1 (>=)");
+  opt.compare = omm::Compare(std::get<1>(o));
+  opt.opaque_above = std::get<2>(o);
+  if (std::get<3>(o) > 1) throw nb::value_error("filter is 0 (nearest) or 1 (linear)");
+  opt.filter = omm::Filter(std::get<3>(o));
+  if (std::get<4>(o) > 4 || std::get<5>(o) > 4) throw nb::value_error("address modes are 0..4");
+  opt.address_u = omm::Address(std::get<4>(o));
+  opt.address_v = omm::Address(std::get<5>(o));
+  opt.border_alpha = std::get<6>(o);
+  if (std::get<7>(o) != 1 && std::get<7>(o) != 2) throw nb::value_error("format is 1 (2-state) or 2 (4-state)");
+  opt.format = omm::Format(std::get<7>(o));
+  if (std::get<8>(o) > 2) throw nb::value_error("promotion is 0 (nearest), 1 (force opaque) or 2 (force transparent)");
+  opt.promotion = omm::Promotion(std::get<8>(o));
+  opt.special_indices = std::get<9>(o);
+  opt.dedup = std::get<10>(o);
+  opt.threads = std::max<uint32_t>(1, std::get<11>(o));
+  return opt;
+}
+
+std::vector<omm::Image> omm_images(const std::vector<Image2D>& images) {
+  if (images.empty()) throw nb::value_error("at least one alpha image is needed");
+  std::vector<omm::Image> out;
+  for (const Image2D& im : images) {
+    if (im.shape(0) == 0 || im.shape(1) == 0 || im.shape(0) > (1u << 16) || im.shape(1) > (1u << 16))
+      throw nb::value_error("alpha images are 1..65536 texels on each side");
+    out.push_back({uint32_t(im.shape(1)), uint32_t(im.shape(0)), im.data()});
+  }
+  return out;
 }
 
 }  // namespace
@@ -557,6 +604,53 @@ NB_MODULE(_native, m) {
         return bary::std_property_element_size(bary::StdProperty(p));
       },
       "property"_a);
+  m.def(
+      "omm_bake",
+      [](U32 indices, F32 uvs, Bytes levels, const std::vector<Image2D>& images, const OmmOptions& options) {
+        const size_t t = levels.shape(0);
+        if (indices.shape(0) != 3 * t) throw nb::value_error("indices needs 3 entries per triangle");
+        if (uvs.shape(0) % 2) throw nb::value_error("uvs holds (u, v) pairs");
+        for (size_t i = 0; i < t; ++i)
+          if (levels.data()[i] > omm::kMaxLevel)
+            throw nb::value_error(("triangle " + std::to_string(i) + ": subdivision level " +
+                                   std::to_string(levels.data()[i]) + " is above 12")
+                                      .c_str());
+        const omm::BakeOptions opt = omm_options(options);
+        const std::vector<omm::Image> imgs = omm_images(images);
+        omm::BakeInput in{uint32_t(t),   indices.data(), uint32_t(uvs.shape(0) / 2), uvs.data(),
+                          levels.data(), imgs.data(),    uint32_t(imgs.size())};
+        const uint64_t bound = omm::array_bound(levels.data(), uint32_t(t), opt.format);
+        std::unique_ptr<uint8_t[]> array(new uint8_t[std::max<uint64_t>(1, bound)]);
+        std::unique_ptr<uint8_t[]> desc(new uint8_t[std::max<size_t>(1, 8 * t)]);
+        RawArray<int32_t> index(t);
+        omm::BakeOutput out{array.get(), bound, desc.get(), index.data};
+        omm::BakeResult r;
+        {
+          nb::gil_scoped_release release;
+          r = omm::bake(in, opt, out);
+        }
+        if (r.status == omm::BakeStatus::BadIndex) throw nb::value_error("a triangle index is outside the UV array");
+        if (r.status != omm::BakeStatus::Ok) throw nb::value_error("opacity micromap bake failed");
+        return nb::make_tuple(nb::bytes(array.get(), r.array_size), nb::bytes(desc.get(), 8 * size_t(r.omm_count)),
+                              index.release({t}), nb::make_tuple(r.states[0], r.states[1], r.states[2], r.states[3]),
+                              r.nonfinite_triangles, r.bakes);
+      },
+      "indices"_a, "uvs"_a, "levels"_a, "images"_a, "options"_a);
+  m.def(
+      "omm_alpha_ranges",
+      [](F64 uv, const std::vector<Image2D>& images, const OmmOptions& options) {
+        if (uv.shape(0) % 6) throw nb::value_error("uv holds 6 coordinates per triangle");
+        const size_t n = uv.shape(0) / 6;
+        const omm::BakeOptions opt = omm_options(options);
+        const std::vector<omm::Image> imgs = omm_images(images);
+        RawArray<double> lo(n), hi(n);
+        {
+          nb::gil_scoped_release release;
+          omm::alpha_ranges(uint32_t(n), uv.data(), imgs.data(), uint32_t(imgs.size()), opt, lo.data, hi.data);
+        }
+        return nb::make_tuple(lo.release({n}), hi.release({n}));
+      },
+      "uv"_a, "images"_a, "options"_a);
   m.def("bary_validate", &validate, "data"_a);
   m.def("bary_property_table", &property_table, "data"_a);
   m.def("bary_serialize", &serialize, "properties"_a);

@@ -88,3 +88,19 @@ def dispc1_decompress_mesh(
     layout: int,
     threads: int,
 ) -> npt.NDArray[np.uint16]: ...
+
+# options: (cutoff, compare, opaque_above, filter, address_u, address_v, border_alpha,
+#           format, promotion, special_indices, dedup, threads)
+_OmmOptions = tuple[float, int, bool, int, int, int, float, int, int, bool, bool, int]
+
+# (array, descriptors, indices, (T, O, UT, UO) micro-triangle counts, non-finite triangles, bakes)
+def omm_bake(
+    indices: npt.NDArray[np.uint32],
+    uvs: npt.NDArray[np.float32],
+    levels: npt.NDArray[np.uint8],
+    images: list[npt.NDArray[np.float32]],
+    options: _OmmOptions,
+) -> tuple[bytes, bytes, npt.NDArray[np.int32], tuple[int, int, int, int], int, int]: ...
+def omm_alpha_ranges(
+    uv: npt.NDArray[np.float64], images: list[npt.NDArray[np.float32]], options: _OmmOptions
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

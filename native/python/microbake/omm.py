@@ -1,0 +1,444 @@
+"""Opacity micromaps: exact, conservative bake from an alpha image over a UV-mapped mesh.
+
+A known state (T or O) holds at every point of its micro-triangle for the sampler named in
+the options; anything mixed is unknown (4-state) or promoted (2-state). Normative
+description: ``shared/spec/opacity.md``.
+
+>>> result = omm.bake(indices, uvs, alpha, level=6)           # (T, 3), (V, 2), (H, W)
+>>> result.descriptors, result.index_buffer(), result.stats()  # API-ready outputs
+>>> omm.to_bary([result])                                      # a .bary, one group per bake
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from microbake import _native, bary
+
+__all__ = [
+    "ADDRESS_MODES",
+    "DESCRIPTOR_DTYPE",
+    "MAX_LEVEL",
+    "USAGE_DTYPE",
+    "Bake",
+    "OmmError",
+    "State",
+    "alpha_ranges",
+    "auto_levels",
+    "bake",
+    "block_bytes",
+    "decode_block",
+    "to_bary",
+]
+
+MAX_LEVEL = 12
+
+# Numbers as NVIDIA's OMM SDK (and its reference vectors) use them.
+ADDRESS_MODES = {"wrap": 0, "mirror": 1, "clamp": 2, "border": 3, "mirror-once": 4}
+_FILTERS = {"nearest": 0, "linear": 1}
+_PROMOTIONS = {"nearest": 0, "force-opaque": 1, "force-transparent": 2}
+_COMPARES = {"gt": 0, "ge": 1}
+
+# VkMicromapTriangleEXT / D3D12 descriptor (8 bytes) and VkMicromapUsageEXT (12 bytes).
+DESCRIPTOR_DTYPE = np.dtype([("offset", "<u4"), ("subdivision_level", "<u2"), ("format", "<u2")])
+USAGE_DTYPE = np.dtype([("count", "<u4"), ("subdivision_level", "<u4"), ("format", "<u4")])
+
+AddressName = Literal["wrap", "mirror", "clamp", "border", "mirror-once"]
+
+
+class State(enum.IntEnum):
+    TRANSPARENT = 0
+    OPAQUE = 1
+    UNKNOWN_TRANSPARENT = 2
+    UNKNOWN_OPAQUE = 3
+
+
+class OmmError(ValueError):
+    """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small)."""
+
+
+def block_bytes(block_format: int, level: int) -> int:
+    """Bytes of one block of block format 1 (2-state) or 2 (4-state): max(1, 4^level * bits / 8)."""
+    return max(1, (1 << (2 * level)) * (1 if block_format == 1 else 2) // 8)
+
+
+def _images(alpha: npt.ArrayLike | Sequence[npt.ArrayLike]) -> list[npt.NDArray[np.float32]]:
+    """One alpha image (H, W) or a mip chain; uint8 becomes byte / 255."""
+    items = list(alpha) if isinstance(alpha, (list, tuple)) else [alpha]
+    out = []
+    for a in items:
+        arr = np.asarray(a)
+        if arr.ndim != 2 or arr.size == 0:
+            raise OmmError(f"an alpha image is a non-empty (height, width) array, got shape {arr.shape}")
+        if arr.dtype == np.uint8:
+            arr = arr.astype(np.float32) / np.float32(255)
+        out.append(np.ascontiguousarray(arr, dtype=np.float32))
+    if not out:
+        raise OmmError("at least one alpha image is needed")
+    return out
+
+
+def _options(
+    *,
+    cutoff: float,
+    compare: str,
+    opaque_above: bool,
+    filter: str,
+    address: AddressName | tuple[AddressName, AddressName],
+    border_alpha: float,
+    format: int,
+    promotion: str,
+    special_indices: bool,
+    dedup: bool,
+    threads: int,
+) -> tuple[Any, ...]:
+    au, av = (address, address) if isinstance(address, str) else address
+    for name, table, value in (
+        ("compare", _COMPARES, compare),
+        ("filter", _FILTERS, filter),
+        ("address", ADDRESS_MODES, au),
+        ("address", ADDRESS_MODES, av),
+        ("promotion", _PROMOTIONS, promotion),
+    ):
+        if value not in table:
+            raise OmmError(f"{name} must be one of {', '.join(table)}, not {value!r}")
+    if format not in (2, 4):
+        raise OmmError(f"format is 2 (2-state) or 4 (4-state), not {format!r}")
+    return (
+        float(cutoff),
+        _COMPARES[compare],
+        bool(opaque_above),
+        _FILTERS[filter],
+        ADDRESS_MODES[au],
+        ADDRESS_MODES[av],
+        float(border_alpha),
+        1 if format == 2 else 2,
+        _PROMOTIONS[promotion],
+        bool(special_indices),
+        bool(dedup),
+        max(1, int(threads)),
+    )
+
+
+def auto_levels(
+    indices: npt.ArrayLike,
+    uvs: npt.ArrayLike,
+    width: int,
+    height: int,
+    *,
+    texels_per_microtri: float = 2.0,
+    max_level: int = 8,
+) -> npt.NDArray[np.uint8]:
+    """Per-triangle levels from texel density: the lowest L with area / 4^L <= target.
+
+    The UV area is measured in texels of a ``width`` x ``height`` image; degenerate and
+    non-finite triangles get level 0.
+    """
+    if not 0 <= max_level <= MAX_LEVEL:
+        raise OmmError(f"max level must be 0..{MAX_LEVEL}, not {max_level}")
+    if not texels_per_microtri > 0:
+        raise OmmError("texels per micro-triangle must be positive")
+    tri = np.asarray(indices, dtype=np.int64).reshape(-1, 3)
+    uv = np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
+    p = uv[tri] * np.array([width, height], dtype=np.float64)
+    area = 0.5 * np.abs(
+        (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0])
+    )
+    area = np.where(np.isfinite(area), area, 0.0)
+    with np.errstate(divide="ignore"):
+        lv = np.ceil(np.log(np.maximum(area / texels_per_microtri, 1.0)) / np.log(4.0))
+    out: npt.NDArray[np.uint8] = np.clip(lv, 0, max_level).astype(np.uint8)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Bake:
+    """API-ready outputs of one bake (one primitive).
+
+    ``array``: the blocks back to back; ``descriptors``: one ``DESCRIPTOR_DTYPE`` record per
+    OMM (larger blocks first, so each offset is a multiple of its block size); ``indices``:
+    per mesh triangle, the OMM index or a special index (-1 T, -2 O, -3 UT, -4 UO);
+    ``levels``: the level each triangle was baked at; ``state_counts``: micro-triangles per
+    state over all mesh triangles (special indices expanded) as classified, before the
+    2-state packing folds unknowns.
+    """
+
+    format: int
+    array: bytes
+    descriptors: npt.NDArray[Any]
+    indices: npt.NDArray[np.int32]
+    levels: npt.NDArray[np.uint8]
+    state_counts: tuple[int, int, int, int]
+    nonfinite_triangles: int
+    bakes: int
+
+    @property
+    def omm_count(self) -> int:
+        return len(self.descriptors)
+
+    @property
+    def block_format(self) -> int:
+        """1 (OC1_2_State) or 2 (OC1_4_State)."""
+        return 1 if self.format == 2 else 2
+
+    @property
+    def index_format(self) -> int:
+        """16 when every index fits a signed 16-bit buffer, else 32."""
+        return 16 if self.indices.size == 0 or int(self.indices.max()) < 32768 else 32
+
+    def index_buffer(self) -> bytes:
+        dtype = "<i2" if self.index_format == 16 else "<i4"
+        return self.indices.astype(dtype).tobytes()
+
+    def descriptor_bytes(self) -> bytes:
+        return self.descriptors.tobytes()
+
+    def array_usage(self) -> npt.NDArray[Any]:
+        """Blocks per (level, format), for the micromap (array) build."""
+        return _usage(self.descriptors["subdivision_level"], self.block_format)
+
+    def index_usage(self) -> npt.NDArray[Any]:
+        """Mesh triangles per (level, format) that use an OMM, for the BLAS build."""
+        used = self.indices >= 0
+        return _usage(self.descriptors["subdivision_level"][self.indices[used]], self.block_format)
+
+    def states(self, triangle: int) -> npt.NDArray[np.uint8]:
+        """The 4^level states of one mesh triangle (special indices expanded), bird order."""
+        idx = int(self.indices[triangle])
+        level = int(self.levels[triangle])
+        if idx < 0:
+            return np.full(4**level, -idx - 1, dtype=np.uint8)
+        d = self.descriptors[idx]
+        return decode_block(self.array, int(d["offset"]), int(d["subdivision_level"]), int(d["format"]))
+
+    def stats(self) -> dict[str, Any]:
+        total = sum(self.state_counts)
+        t, o, ut, uo = self.state_counts
+        tri = len(self.indices)
+        special = int((self.indices < 0).sum())
+        return {
+            "format": self.format,
+            "triangles": tri,
+            "array_bytes": len(self.array),
+            "omm_count": self.omm_count,
+            "distinct_bakes": self.bakes,
+            "special_index_triangles": special,
+            "special_index_share": special / tri if tri else 0.0,
+            "index_format": self.index_format,
+            "micro_triangles": total,
+            "fractions": {
+                name: (n / total if total else 0.0) for name, n in (("T", t), ("O", o), ("UT", ut), ("UO", uo))
+            },
+            "known_coverage": (t + o) / total if total else 0.0,
+            "nonfinite_uv_triangles": self.nonfinite_triangles,
+            "levels": {int(k): int(v) for k, v in zip(*np.unique(self.levels, return_counts=True), strict=True)},
+        }
+
+
+def _usage(levels: npt.NDArray[Any], block_format: int) -> npt.NDArray[Any]:
+    lv, counts = np.unique(np.asarray(levels, dtype=np.int64), return_counts=True)
+    out = np.zeros(len(lv), dtype=USAGE_DTYPE)
+    out["count"], out["subdivision_level"], out["format"] = counts, lv, block_format
+    return out
+
+
+def decode_block(array: bytes | npt.NDArray[np.uint8], offset: int, level: int, fmt: int) -> npt.NDArray[np.uint8]:
+    """States of one block (descriptor format 1 or 2) at ``offset`` of the array data."""
+    n = 4**level
+    a = np.frombuffer(array, np.uint8) if isinstance(array, (bytes, bytearray, memoryview)) else array
+    i = np.arange(n)
+    out: npt.NDArray[np.uint8]
+    if fmt == 1:
+        out = ((a[offset + (i >> 3)] >> (i & 7)) & 1).astype(np.uint8)
+    else:
+        out = ((a[offset + (i >> 2)] >> (2 * (i & 3))) & 3).astype(np.uint8)
+    return out
+
+
+def bake(
+    indices: npt.ArrayLike,
+    uvs: npt.ArrayLike,
+    alpha: npt.ArrayLike | Sequence[npt.ArrayLike],
+    *,
+    level: int | npt.ArrayLike = 4,
+    format: int = 4,
+    cutoff: float = 0.5,
+    compare: Literal["gt", "ge"] = "gt",
+    opaque_above: bool = True,
+    filter: Literal["linear", "nearest"] = "linear",
+    address: AddressName | tuple[AddressName, AddressName] = "wrap",
+    border_alpha: float = 0.0,
+    promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque",
+    special_indices: bool = True,
+    dedup: bool = True,
+    max_array_bytes: int | None = None,
+    threads: int = 1,
+) -> Bake:
+    """Bakes one primitive.
+
+    ``indices``: ``(T, 3)`` vertex ids; ``uvs``: ``(V, 2)`` float texture coordinates with
+    v = 0 at the image's first row; ``alpha``: ``(H, W)`` float or uint8 (byte / 255), or a
+    list of mips that a known state must hold in; ``level``: one level for all triangles or
+    one per triangle (see :func:`auto_levels`). ``compare``: opaque when alpha > cutoff
+    ("gt", NVIDIA's default) or >= ("ge", glTF MASK). ``max_array_bytes`` lowers the highest
+    levels one step at a time until the array data fits (never making a state wrong).
+    """
+    idx = np.ascontiguousarray(indices, dtype=np.int64).reshape(-1)
+    if idx.size % 3:
+        raise OmmError("indices hold 3 vertex ids per triangle")
+    uv = np.ascontiguousarray(uvs, dtype=np.float32).reshape(-1)
+    if uv.size == 0 and idx.size:
+        raise OmmError("the mesh has no texture coordinates")
+    if uv.size % 2:
+        raise OmmError("uvs hold (u, v) pairs")
+    count = idx.size // 3
+    if idx.size and (idx.min() < 0 or idx.max() >= uv.size // 2):
+        raise OmmError(f"a triangle index is outside the {uv.size // 2} texture coordinates")
+    lv = np.asarray(level, dtype=np.int64)
+    lv = np.full(count, int(lv)) if lv.ndim == 0 else lv.reshape(-1)
+    if lv.size != count:
+        raise OmmError(f"levels: {lv.size} given for {count} triangles")
+    if lv.size and (lv.min() < 0 or lv.max() > MAX_LEVEL):
+        raise OmmError(f"subdivision levels are 0..{MAX_LEVEL}, got {int(lv.max())}")
+    opts = _options(
+        cutoff=cutoff,
+        compare=compare,
+        opaque_above=opaque_above,
+        filter=filter,
+        address=address,
+        border_alpha=border_alpha,
+        format=format,
+        promotion=promotion,
+        special_indices=special_indices,
+        dedup=dedup,
+        threads=threads,
+    )
+    images = _images(alpha)
+    levels = lv.astype(np.uint8)
+    idx32 = idx.astype(np.uint32)
+    while True:
+        try:
+            arr, desc, index, states, nonfinite, bakes = _native.omm_bake(idx32, uv, levels, images, opts)
+        except ValueError as e:
+            raise OmmError(str(e)) from None
+        if max_array_bytes is None or len(arr) <= max_array_bytes:
+            break
+        top = int(levels.max())
+        if top == 0:
+            raise OmmError(f"array budget too small: {max_array_bytes} bytes given, {len(arr)} needed even at level 0")
+        levels = np.minimum(levels, top - 1).astype(np.uint8)
+    return Bake(
+        format=format,
+        array=arr,
+        descriptors=np.frombuffer(desc, DESCRIPTOR_DTYPE).copy(),
+        indices=index,
+        levels=levels,
+        state_counts=tuple(int(s) for s in states),  # type: ignore[arg-type]
+        nonfinite_triangles=int(nonfinite),
+        bakes=int(bakes),
+    )
+
+
+def alpha_ranges(
+    triangles: npt.ArrayLike,
+    alpha: npt.ArrayLike | Sequence[npt.ArrayLike],
+    *,
+    filter: Literal["linear", "nearest"] = "linear",
+    address: AddressName | tuple[AddressName, AddressName] = "wrap",
+    border_alpha: float = 0.0,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``."""
+    uv = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1)
+    if uv.size % 6:
+        raise OmmError("triangles are (N, 3, 2) texture coordinates")
+    opts = _options(
+        cutoff=0.5,
+        compare="gt",
+        opaque_above=True,
+        filter=filter,
+        address=address,
+        border_alpha=border_alpha,
+        format=4,
+        promotion="force-opaque",
+        special_indices=True,
+        dedup=True,
+        threads=1,
+    )
+    lo, hi = _native.omm_alpha_ranges(uv, _images(alpha), opts)
+    return lo, hi
+
+
+def to_bary(bakes: Sequence[Bake]) -> bytes:
+    """A ``.bary`` per opacity.md: one Group per bake (primitive), in order.
+
+    Values are the array data (OpaC1_rx_uint_block, per-triangle, bird curve); one bary
+    Triangle per OMM; block histograms per group; MeshTriangleMappings holds the index
+    buffers (special indices included, R16_sint when every entry fits, else R32_sint) and
+    MeshGroups / MeshHistogramEntries / MeshGroupHistograms the per-triangle usage.
+    """
+    if not bakes:
+        raise OmmError("nothing to write: no baked primitive")
+    values = bytearray()
+    groups: list[tuple[Any, ...]] = []
+    tris: list[tuple[int, int, int]] = []
+    hist: list[tuple[int, int, int]] = []
+    mesh_hist: list[tuple[int, int, int]] = []
+    ghist: list[tuple[int, int]] = []
+    mesh_ghist: list[tuple[int, int]] = []
+    mesh_groups: list[tuple[int, int, int, int]] = []
+    mappings: list[npt.NDArray[np.int32]] = []
+    tri_first = mesh_first = 0
+    for b in bakes:
+        values += bytes(-len(values) % 4)
+        start = len(values)
+        values += b.array
+        d = b.descriptors
+        for rec in d:
+            tris.append((int(rec["offset"]), int(rec["subdivision_level"]), int(rec["format"])))
+        lv = d["subdivision_level"]
+        lo, hi = (int(lv.min()), int(lv.max())) if len(d) else (0, 0)
+        groups.append((tri_first, len(d), start, len(b.array), lo, hi, (0.0,) * 4, (1.0,) * 4))
+        usage = b.array_usage()
+        ghist.append((len(hist), len(usage)))
+        hist += [(int(u["count"]), int(u["subdivision_level"]), int(u["format"])) for u in usage]
+        iusage = b.index_usage()
+        mesh_ghist.append((len(mesh_hist), len(iusage)))
+        mesh_hist += [(int(u["count"]), int(u["subdivision_level"]), int(u["format"])) for u in iusage]
+        mesh_groups.append((mesh_first, len(b.indices), 0, 0))
+        mappings.append(b.indices)
+        tri_first += len(d)
+        mesh_first += len(b.indices)
+    if not values:
+        values += bytes(4)  # valueCount must not be 0: a file of special indices only
+    mapping = np.concatenate(mappings) if mappings else np.zeros(0, np.int32)
+    small = mapping.size == 0 or (int(mapping.max()) < 32768 and int(mapping.min()) >= -32768)
+    mesh = {
+        "MeshTriangleMappings": (
+            bary.Format.R16_SINT if small else bary.Format.R32_SINT,
+            mapping.astype("<i2" if small else "<i4"),
+        )
+    }
+    return bary.build(
+        values=np.frombuffer(bytes(values), np.uint8),
+        value_format=bary.Format.OPAC1_RX_UINT_BLOCK,
+        value_layout=bary.ValueLayout.BIRD_CURVE,
+        value_frequency=bary.ValueFrequency.PER_TRIANGLE,
+        value_byte_size=1,
+        value_alignment=4,
+        groups=groups,
+        triangles=tris,
+        histogram_entries=hist,
+        group_histograms=ghist,
+        mesh=mesh,
+        arrays={
+            "MeshGroups": mesh_groups,
+            "MeshHistogramEntries": mesh_hist,
+            "MeshGroupHistograms": mesh_ghist,
+        },
+    )

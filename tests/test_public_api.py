@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from microbake import bary, dispc1, dmm, grid, omm
+from microbake import bary, dispc1, dmm, gltf, grid, images, omm, omm_assets
 
 BARY = {
     "GROUP_DTYPE",
@@ -83,6 +83,16 @@ def test_omm_public_api() -> None:
         "alpha_ranges", "auto_levels", "bake", "block_bytes", "decode_block", "to_bary",
     }  # fmt: skip
     assert all(hasattr(omm, n) for n in omm.__all__)
+
+
+def test_asset_modules_public_api() -> None:
+    assert set(gltf.__all__) == {"COMPONENT_DTYPES", "Document", "GltfError", "load", "load_bytes"}
+    assert set(images.__all__) == {"Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"}
+    assert set(omm_assets.__all__) == {
+        "EXTENSION", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview", "write_raw",
+    }  # fmt: skip
+    for m in (gltf, images, omm_assets):
+        assert all(hasattr(m, n) for n in m.__all__)
 
 
 def test_namespaced_import_names() -> None:

@@ -10,6 +10,7 @@ import typer
 
 from microbake.api.cli._bary import bary_app
 from microbake.api.cli._dmm import dmm_app
+from microbake.api.cli._omm import omm_app
 
 __all__ = ["app", "main"]
 
@@ -22,6 +23,7 @@ app = typer.Typer(
 )
 app.add_typer(bary_app, name="bary")
 app.add_typer(dmm_app, name="dmm")
+app.add_typer(omm_app, name="omm")
 
 
 def main() -> None:

@@ -605,6 +605,17 @@ NB_MODULE(_native, m) {
       },
       "property"_a);
   m.def(
+      "grid_bird_triangles_at",
+      [](F32 u, F32 v, uint32_t level) {
+        check_level(level);
+        if (u.shape(0) != v.shape(0)) throw nb::value_error("u and v need the same length");
+        const size_t n = u.shape(0);
+        RawArray<uint32_t> out(n);
+        for (size_t i = 0; i < n; ++i) out.data[i] = mb::bird_triangle_at(u.data()[i], v.data()[i], level);
+        return out.release({n});
+      },
+      "u"_a, "v"_a, "level"_a);
+  m.def(
       "omm_bake",
       [](U32 indices, F32 uvs, Bytes levels, const std::vector<Image2D>& images, const OmmOptions& options) {
         const size_t t = levels.shape(0);

@@ -104,3 +104,6 @@ def omm_bake(
 def omm_alpha_ranges(
     uv: npt.NDArray[np.float64], images: list[npt.NDArray[np.float32]], options: _OmmOptions
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def grid_bird_triangles_at(
+    u: npt.NDArray[np.float32], v: npt.NDArray[np.float32], level: int
+) -> npt.NDArray[np.uint32]: ...

@@ -1,0 +1,301 @@
+"""glTF 2.0 in and out: .gltf (external or data: URIs) and .glb, accessors, new buffer data.
+
+Enough of the format for micromap tools: read any accessor (byteStride, normalized,
+sparse), append binary data to a document, and save it either as .gltf (the new data in a
+``<name>.bin`` beside it, the input's external files copied along when the folder changes)
+or as one self-contained .glb (every buffer and image packed into the BIN chunk). Nothing
+in the input JSON is dropped.
+"""
+
+from __future__ import annotations
+
+import base64
+import copy
+import dataclasses
+import json
+import os
+import shutil
+import struct
+import urllib.parse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "load", "load_bytes"]
+
+COMPONENT_DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5124: "<i4", 5125: "<u4", 5126: "<f4"}
+_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
+
+
+class GltfError(ValueError):
+    """A glTF document that cannot be read or written as asked."""
+
+
+@dataclasses.dataclass
+class Document:
+    """``json``: the glTF JSON; ``buffers``: the bytes of each buffer (index order);
+    ``base``: the folder relative URIs resolve against; ``name``: for messages."""
+
+    json: dict[str, Any]
+    buffers: list[bytearray]
+    base: Path | None
+    name: str
+
+    # ---- reading ---------------------------------------------------------------------
+    def _resolve(self, uri: str) -> bytes:
+        if uri.startswith("data:"):
+            try:
+                return base64.b64decode(uri.split(",", 1)[1])
+            except (IndexError, ValueError) as e:
+                raise GltfError(f"{self.name}: a data: URI is not base64 ({e})") from None
+        if self.base is None:
+            raise GltfError(f"{self.name}: external file {uri!r} but no folder to find it in")
+        p = self.base / urllib.parse.unquote(uri)
+        try:
+            return p.read_bytes()
+        except OSError as e:
+            raise GltfError(f"{self.name}: cannot read {uri!r}: {e.strerror}") from None
+
+    def buffer_view(self, index: int) -> bytes:
+        views = self.json.get("bufferViews", [])
+        if not 0 <= index < len(views):
+            raise GltfError(f"{self.name}: bufferView {index} does not exist")
+        v = views[index]
+        buf = self.buffers[v["buffer"]]
+        start, length = v.get("byteOffset", 0), v["byteLength"]
+        if start + length > len(buf):
+            raise GltfError(f"{self.name}: bufferView {index} runs past the end of buffer {v['buffer']}")
+        return bytes(buf[start : start + length])
+
+    def accessor(self, index: int) -> npt.NDArray[Any]:
+        """(count,) for SCALAR, else (count, components); normalized integers become floats."""
+        accs = self.json.get("accessors", [])
+        if not 0 <= index < len(accs):
+            raise GltfError(f"{self.name}: accessor {index} does not exist")
+        a = accs[index]
+        dtype = np.dtype(COMPONENT_DTYPES[a["componentType"]])
+        n, count = _COMPONENTS[a["type"]], a["count"]
+        out = np.zeros((count, n), dtype)
+        if "bufferView" in a:
+            v = self.json["bufferViews"][a["bufferView"]]
+            data = self.buffer_view(a["bufferView"])
+            stride = v.get("byteStride") or dtype.itemsize * n
+            off = a.get("byteOffset", 0)
+            if count and off + stride * (count - 1) + dtype.itemsize * n > len(data):
+                raise GltfError(f"{self.name}: accessor {index} runs past its bufferView")
+            raw = np.frombuffer(data, np.uint8)
+            rows = raw[off : off + stride * (count - 1) + dtype.itemsize * n] if count else raw[:0]
+            if count:
+                out = (
+                    np.lib.stride_tricks.as_strided(rows, shape=(count, dtype.itemsize * n), strides=(stride, 1))
+                    .copy()
+                    .view(dtype)
+                    .reshape(count, n)
+                )
+        if "sparse" in a:
+            s = a["sparse"]
+            idx_dtype = np.dtype(COMPONENT_DTYPES[s["indices"]["componentType"]])
+            iv = self.buffer_view(s["indices"]["bufferView"])
+            ids = np.frombuffer(iv, idx_dtype, s["count"], s["indices"].get("byteOffset", 0))
+            vv = self.buffer_view(s["values"]["bufferView"])
+            vals = np.frombuffer(vv, dtype, s["count"] * n, s["values"].get("byteOffset", 0)).reshape(-1, n)
+            out = out.copy()
+            out[ids.astype(np.int64)] = vals
+        if a.get("normalized") and dtype.kind in "iu":
+            info = np.iinfo(dtype)
+            out = np.maximum(out.astype(np.float64) / info.max, -1.0).astype(np.float32)
+        return out.reshape(count) if n == 1 else out
+
+    def image(self, index: int) -> tuple[bytes, str, str]:
+        """(bytes, file suffix, name) of image ``index``."""
+        imgs = self.json.get("images", [])
+        if not 0 <= index < len(imgs):
+            raise GltfError(f"{self.name}: image {index} does not exist")
+        im = imgs[index]
+        mime = im.get("mimeType", "")
+        if "bufferView" in im:
+            data, name = self.buffer_view(im["bufferView"]), f"image {index} (bufferView {im['bufferView']})"
+        elif "uri" in im:
+            uri = im["uri"]
+            data = self._resolve(uri)
+            name = uri if not uri.startswith("data:") else f"image {index} (data URI)"
+            if uri.startswith("data:") and not mime:
+                mime = uri[5:].split(";", 1)[0]
+        else:
+            raise GltfError(f"{self.name}: image {index} has neither uri nor bufferView")
+        suffix = {"image/png": ".png", "image/jpeg": ".jpg", "image/ktx2": ".ktx2", "image/webp": ".webp"}.get(mime)
+        if suffix is None:
+            suffix = Path(urllib.parse.unquote(im.get("uri", ""))).suffix or ".png"
+        return data, suffix, name
+
+    # ---- writing ---------------------------------------------------------------------
+    def add_data(self, data: bytes, *, target_buffer: int | None = None) -> int:
+        """Appends ``data`` (4-byte aligned) to a buffer of its own and returns its bufferView."""
+        if target_buffer is None:
+            target_buffer = self._own_buffer()
+        buf = self.buffers[target_buffer]
+        buf += bytes(-len(buf) % 4)
+        view = {"buffer": target_buffer, "byteOffset": len(buf), "byteLength": len(data)}
+        buf += data
+        self.json["buffers"][target_buffer]["byteLength"] = len(buf)
+        self.json.setdefault("bufferViews", []).append(view)
+        return len(self.json["bufferViews"]) - 1
+
+    def add_accessor(self, view: int, component_type: int, count: int, type_: str = "SCALAR") -> int:
+        acc = {"bufferView": view, "componentType": component_type, "count": count, "type": type_}
+        self.json.setdefault("accessors", []).append(acc)
+        return len(self.json["accessors"]) - 1
+
+    def use_extension(self, name: str) -> None:
+        used = self.json.setdefault("extensionsUsed", [])
+        if name not in used:
+            used.append(name)
+
+    def _own_buffer(self) -> int:
+        for i, b in enumerate(self.json.setdefault("buffers", [])):
+            if b.get("extras", {}).get("microbake"):
+                return i
+        self.json["buffers"].append({"byteLength": 0, "extras": {"microbake": True}})
+        self.buffers.append(bytearray())
+        return len(self.buffers) - 1
+
+    def save(self, path: str | os.PathLike[str]) -> list[Path]:
+        """Writes .glb or .gltf by the suffix (atomically); returns the files written."""
+        p = Path(path)
+        if p.suffix.lower() == ".glb":
+            data = self.to_glb()
+            _atomic_write(p, data)
+            return [p]
+        if p.suffix.lower() != ".gltf":
+            raise GltfError(f"cannot save {p}: the name must end in .gltf or .glb")
+        doc = copy.deepcopy(self.json)
+        written: list[Path] = []
+        for i, b in enumerate(doc.get("buffers", [])):
+            if b.get("extras", {}).get("microbake") or "uri" not in b:
+                # new data (or a GLB's BIN buffer): a file beside the output
+                name = f"{p.stem}.bin" if b.get("extras", {}).get("microbake") else f"{p.stem}.buffer{i}.bin"
+                b["uri"] = urllib.parse.quote(name)
+                if set(b.get("extras", {})) == {"microbake"}:
+                    del b["extras"]
+                _atomic_write(p.parent / name, bytes(self.buffers[i]))
+                written.append(p.parent / name)
+        for item in doc.get("buffers", []) + doc.get("images", []):
+            uri = item.get("uri")
+            if not uri or uri.startswith("data:") or self.base is None:
+                continue
+            src = self.base / urllib.parse.unquote(uri)
+            dst = p.parent / urllib.parse.unquote(uri)
+            if src.resolve() != dst.resolve() and src.is_file() and not any(dst == w for w in written):
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dst)
+                written.append(dst)
+        _atomic_write(p, json.dumps(doc, indent=2).encode())
+        return [p, *written]
+
+    def to_glb(self) -> bytes:
+        """One self-contained binary glTF: every buffer and external image in the BIN chunk."""
+        doc = copy.deepcopy(self.json)
+        bin_ = bytearray()
+        starts = []
+        for i in range(len(self.buffers)):
+            bin_ += bytes(-len(bin_) % 8)
+            starts.append(len(bin_))
+            bin_ += self.buffers[i]
+        for v in doc.get("bufferViews", []):
+            v["byteOffset"] = starts[v["buffer"]] + v.get("byteOffset", 0)
+            v["buffer"] = 0
+        for k, im in enumerate(doc.get("images", [])):
+            if "uri" in im:
+                data, suffix, _ = self.image(k)
+                bin_ += bytes(-len(bin_) % 8)
+                doc.setdefault("bufferViews", []).append(
+                    {"buffer": 0, "byteOffset": len(bin_), "byteLength": len(data)}
+                )
+                bin_ += data
+                im["bufferView"] = len(doc["bufferViews"]) - 1
+                im["mimeType"] = im.get("mimeType") or {".jpg": "image/jpeg", ".jpeg": "image/jpeg"}.get(
+                    suffix.lower(), "image/png"
+                )
+                del im["uri"]
+        bin_ += bytes(-len(bin_) % 4)
+        doc["buffers"] = [{"byteLength": len(bin_)}] if bin_ else []
+        if not bin_:
+            doc.pop("buffers")
+        js = json.dumps(doc, separators=(",", ":")).encode()
+        js += b" " * (-len(js) % 4)
+        total = 12 + 8 + len(js) + (8 + len(bin_) if bin_ else 0)
+        out = struct.pack("<III", _GLB_MAGIC, 2, total) + struct.pack("<II", len(js), _JSON_CHUNK) + js
+        if bin_:
+            out += struct.pack("<II", len(bin_), _BIN_CHUNK) + bytes(bin_)
+        return out
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None) -> Document:
+    """A .glb or .gltf held in memory; ``base`` resolves its relative URIs."""
+    if data[:4] == b"glTF":
+        if len(data) < 20:
+            raise GltfError(f"{name}: truncated GLB header")
+        _magic, version, length = struct.unpack_from("<III", data)
+        if version != 2:
+            raise GltfError(f"{name}: GLB version {version}, only 2 is supported")
+        if length > len(data):
+            raise GltfError(f"{name}: GLB says {length} bytes, the file has {len(data)}")
+        pos, js, bin_ = 12, None, None
+        while pos + 8 <= length:
+            clen, ctype = struct.unpack_from("<II", data, pos)
+            chunk = data[pos + 8 : pos + 8 + clen]
+            if ctype == _JSON_CHUNK and js is None:
+                js = chunk
+            elif ctype == _BIN_CHUNK and bin_ is None:
+                bin_ = chunk
+            pos += 8 + clen
+        if js is None:
+            raise GltfError(f"{name}: GLB without a JSON chunk")
+        doc_json = _parse_json(js, name)
+        doc = Document(doc_json, [], base, name)
+        for i, b in enumerate(doc_json.get("buffers", [])):
+            if "uri" in b:
+                doc.buffers.append(bytearray(doc._resolve(b["uri"])))
+            elif i == 0 and bin_ is not None:
+                doc.buffers.append(bytearray(bin_))
+            else:
+                raise GltfError(f"{name}: buffer {i} has no uri and is not the GLB's BIN chunk")
+        return doc
+    doc = Document(_parse_json(data, name), [], base, name)
+    for i, b in enumerate(doc.json.get("buffers", [])):
+        if "uri" not in b:
+            raise GltfError(f"{name}: buffer {i} has no uri (only a .glb may have one)")
+        doc.buffers.append(bytearray(doc._resolve(b["uri"])))
+    return doc
+
+
+def _parse_json(data: bytes, name: str) -> dict[str, Any]:
+    try:
+        js = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise GltfError(f"{name}: not glTF JSON ({e})") from None
+    if not isinstance(js, dict) or "asset" not in js:
+        raise GltfError(f"{name}: not a glTF document (no 'asset')")
+    return js
+
+
+def load(path: str | os.PathLike[str]) -> Document:
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise GltfError(f"cannot read {p}: {e.strerror}") from None
+    return load_bytes(data, name=str(p), base=p.parent)

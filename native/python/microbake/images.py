@@ -1,0 +1,108 @@
+"""Images through OpenImageIO: alpha channels for the opacity baker, PNG previews.
+
+Any format OpenImageIO reads works (PNG, JPEG, TGA, TIFF, EXR, and DDS with the BCn
+formats it decodes). 8- and 16-bit images become value / 255 (or / 65535) exactly, so a
+baker sees the same alpha as a shader sampling the UNORM texture; float images stay as
+they are. Row 0 is the top image row.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"]
+
+
+class ImageError(ValueError):
+    """An image that cannot be read or written."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Alpha:
+    """``alpha``: (height, width) float32 in 0..1; ``has_alpha``: the image had an alpha
+    channel (else ``alpha`` is all ones); ``channel``: the channel that was read."""
+
+    alpha: npt.NDArray[np.float32]
+    has_alpha: bool
+    channel: int
+    source: str
+
+
+def _oiio() -> Any:
+    import OpenImageIO as oiio  # imported on use: the codec modules do not need it
+
+    return oiio
+
+
+def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alpha:
+    """The alpha channel of an image file (or ``channel``, counted from 0)."""
+    oiio = _oiio()
+    p = str(path)
+    if not Path(p).is_file():
+        raise ImageError(f"cannot read texture {p}: no such file")
+    buf = oiio.ImageBuf(p)
+    if buf.has_error:
+        raise ImageError(f"cannot read texture {p}: {buf.geterror().strip() or 'unsupported format'}")
+    spec = buf.spec()
+    ch = spec.alpha_channel if channel is None else channel
+    if ch >= spec.nchannels:
+        raise ImageError(f"texture {p} has {spec.nchannels} channels, channel {ch} asked for")
+    if ch < 0:
+        return Alpha(np.ones((spec.height, spec.width), np.float32), False, -1, p)
+    base = str(spec.format).lower()
+    if base in ("uint8", "uint16"):
+        px = buf.get_pixels(oiio.UINT8 if base == "uint8" else oiio.UINT16)
+        scale = np.float32(255 if base == "uint8" else 65535)
+        a = px[:, :, ch].astype(np.float32) / scale
+    else:
+        a = np.asarray(buf.get_pixels(oiio.FLOAT)[:, :, ch], np.float32)
+    if buf.has_error:
+        raise ImageError(f"cannot decode texture {p}: {buf.geterror().strip()}")
+    return Alpha(np.ascontiguousarray(a), True, ch, p)
+
+
+def load_alpha_bytes(data: bytes, suffix: str, name: str, channel: int | None = None) -> Alpha:
+    """The same, for an image held in memory (e.g. a glTF bufferView); ``suffix`` such as
+    ".png" tells OpenImageIO the format."""
+    with tempfile.TemporaryDirectory(prefix="microbake-img-") as d:
+        f = Path(d) / f"image{suffix}"
+        f.write_bytes(data)
+        a = load_alpha(f, channel)
+    return dataclasses.replace(a, source=name)
+
+
+def mip_chain(alpha: npt.NDArray[np.float32], count: int) -> list[npt.NDArray[np.float32]]:
+    """Mips 0..count-1 by 2x2 box filtering (odd sizes repeat their last row / column)."""
+    out = [alpha]
+    a = alpha.astype(np.float64)
+    for _ in range(count - 1):
+        if a.shape[0] == 1 and a.shape[1] == 1:
+            break
+        if a.shape[0] % 2:
+            a = np.vstack([a, a[-1:]])
+        if a.shape[1] % 2:
+            a = np.hstack([a, a[:, -1:]])
+        a = 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+        out.append(a.astype(np.float32))
+    return out
+
+
+def save_png(path: str | os.PathLike[str], rgba: npt.NDArray[np.uint8]) -> None:
+    """Writes an (H, W, 4) uint8 image as PNG."""
+    oiio = _oiio()
+    h, w, c = rgba.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
+    out = oiio.ImageOutput.create(str(path))
+    if out is None or not out.open(str(path), spec):
+        raise ImageError(f"cannot write {path}: {oiio.geterror().strip()}")
+    ok = out.write_image(np.ascontiguousarray(rgba))
+    out.close()
+    if not ok:
+        raise ImageError(f"cannot write {path}: {out.geterror().strip()}")

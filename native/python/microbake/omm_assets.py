@@ -1,0 +1,480 @@
+"""Opacity micromaps from asset files: glTF/GLB (per MASK primitive) or OBJ + texture.
+
+glTF: each primitive whose material has alphaMode MASK (BLEND too with
+``include_blend``, at cutoff 0.5 by convention) is baked from its baseColorTexture's alpha
+times baseColorFactor's alpha, through the TEXCOORD set the texture names (or its
+KHR_texture_transform override), with the transform applied, the sampler's wrap modes and
+filter, and the material's alphaCutoff (default 0.5) compared with glTF's ">=". v = 0 is
+the image's top row. OBJ: v = 0 is the bottom row (OBJ's convention), so v is flipped;
+the texture comes separately; defaults are cutoff 0.5 and ">".
+
+Outputs: the input glTF with ``EXT_mesh_opacity_micromap`` added (.gltf or .glb), a
+``.bary`` (one group per baked primitive), the raw API arrays, a PNG preview, stats.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from microbake import _native, gltf, images, omm
+
+__all__ = [
+    "EXTENSION",
+    "AssetBake",
+    "BakedPrimitive",
+    "bake_asset",
+    "read_obj",
+    "render_preview",
+    "write_raw",
+]
+
+EXTENSION = "EXT_mesh_opacity_micromap"
+_WRAP = {10497: "wrap", 33071: "clamp", 33648: "mirror"}
+_NEAREST_FILTERS = {9728, 9984, 9986}  # NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR
+
+
+@dataclasses.dataclass
+class BakedPrimitive:
+    """One baked primitive: where it is (glTF mesh / primitive index; 0, 0 for OBJ), its
+    material and what was baked from what."""
+
+    mesh: int
+    primitive: int
+    name: str
+    material: str | None
+    alpha_mode: str
+    cutoff: float
+    compare: str
+    texture: str
+    bake: omm.Bake
+    uvs: npt.NDArray[np.float32]
+    indices: npt.NDArray[np.uint32]
+    alpha_shape: tuple[int, int]
+
+
+@dataclasses.dataclass
+class AssetBake:
+    source: Path
+    kind: Literal["gltf", "obj"]
+    document: gltf.Document | None
+    primitives: list[BakedPrimitive]
+    warnings: list[str]
+
+    def stats(self) -> dict[str, Any]:
+        per = []
+        total = {"array_bytes": 0, "omm_count": 0, "triangles": 0, "micro_triangles": 0, "known": 0}
+        for p in self.primitives:
+            s = p.bake.stats()
+            per.append(
+                {
+                    "mesh": p.mesh,
+                    "primitive": p.primitive,
+                    "name": p.name,
+                    "material": p.material,
+                    "alpha_mode": p.alpha_mode,
+                    "cutoff": p.cutoff,
+                    "compare": p.compare,
+                    **s,
+                }
+            )
+            total["array_bytes"] += s["array_bytes"]
+            total["omm_count"] += s["omm_count"]
+            total["triangles"] += s["triangles"]
+            total["micro_triangles"] += s["micro_triangles"]
+            total["known"] += round(s["known_coverage"] * s["micro_triangles"])
+        mt = total.pop("micro_triangles")
+        known = total.pop("known")
+        return {
+            "source": str(self.source),
+            "primitives": per,
+            **total,
+            "known_coverage": known / mt if mt else 0.0,
+            "warnings": self.warnings,
+        }
+
+    def to_bary(self) -> bytes:
+        return omm.to_bary([p.bake for p in self.primitives])
+
+    def to_gltf(self) -> gltf.Document:
+        """The input document with the extension: one micromap per baked primitive."""
+        if self.document is None:
+            raise omm.OmmError("glTF output needs a glTF input (this one is an OBJ): write a .bary instead")
+        doc = gltf.Document(
+            json.loads(json.dumps(self.document.json)),
+            [bytearray(b) for b in self.document.buffers],
+            self.document.base,
+            self.document.name,
+        )
+        root = doc.json.setdefault("extensions", {}).setdefault(EXTENSION, {})
+        micromaps = root.setdefault("micromaps", [])
+        for p in self.primitives:
+            b = p.bake
+            usage = b.array_usage()
+            entry: dict[str, Any] = {
+                "data": doc.add_data(b.array if b.array else bytes(4)),
+                "triangles": doc.add_data(b.descriptor_bytes()),
+                "usageCounts": [int(x) for x in usage["count"]],
+                "usageLevels": [int(x) for x in usage["subdivision_level"]],
+                "usageFormats": [int(x) for x in usage["format"]],
+                "name": f"{p.name} ({p.material})",
+            }
+            micromaps.append(entry)
+            small = b.index_format == 16
+            view = doc.add_data(b.index_buffer())
+            acc = doc.add_accessor(view, 5122 if small else 5124, len(b.indices))
+            prim = doc.json["meshes"][p.mesh]["primitives"][p.primitive]
+            prim.setdefault("extensions", {})[EXTENSION] = {"micromap": len(micromaps) - 1, "micromapIndices": acc}
+        doc.use_extension(EXTENSION)
+        return doc
+
+    def write(self, path: str | os.PathLike[str]) -> list[Path]:
+        """.gltf / .glb (the extended input) or .bary, by the suffix."""
+        p = Path(path)
+        suffix = p.suffix.lower()
+        if suffix == ".bary":
+            data = self.to_bary()
+            tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
+            p.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_bytes(data)
+            os.replace(tmp, p)
+            return [p]
+        if suffix in (".gltf", ".glb"):
+            return self.to_gltf().save(p)
+        raise omm.OmmError(f"cannot write {p}: the output must end in .gltf, .glb or .bary")
+
+
+def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
+    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's)."""
+    vts: list[tuple[float, float]] = []
+    tris: list[tuple[int, int, int]] = []
+    missing = False
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for lineno, line in enumerate(f, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            if parts[0] == "vt":
+                try:
+                    vts.append((float(parts[1]), float(parts[2]) if len(parts) > 2 else 0.0))
+                except (IndexError, ValueError):
+                    raise omm.OmmError(f"{path}:{lineno}: a vt line needs numbers") from None
+            elif parts[0] == "f":
+                corner = []
+                for c in parts[1:]:
+                    fields = c.split("/")
+                    if len(fields) < 2 or not fields[1]:
+                        missing = True
+                        corner.append(0)
+                        continue
+                    k = int(fields[1])
+                    corner.append(k - 1 if k > 0 else len(vts) + k)
+                for i in range(1, len(corner) - 1):  # fan
+                    tris.append((corner[0], corner[i], corner[i + 1]))
+    if missing or not vts:
+        raise omm.OmmError(f"{path}: the mesh has no texture coordinates (faces need v/vt indices)")
+    uv = np.array(vts, np.float32)
+    uv[:, 1] = 1.0 - uv[:, 1]
+    idx = np.array(tris, np.int64).reshape(-1, 3)
+    if idx.size and (idx.min() < 0 or idx.max() >= len(uv)):
+        raise omm.OmmError(f"{path}: a face refers to a texture coordinate that does not exist")
+    return idx.astype(np.uint32), uv
+
+
+def _texture_transform(uv: npt.NDArray[np.float32], tt: dict[str, Any]) -> npt.NDArray[np.float32]:
+    ox, oy = tt.get("offset", [0.0, 0.0])
+    sx, sy = tt.get("scale", [1.0, 1.0])
+    r = float(tt.get("rotation", 0.0))
+    c, s = math.cos(r), math.sin(r)
+    u, v = uv[:, 0].astype(np.float64) * sx, uv[:, 1].astype(np.float64) * sy
+    return np.stack([c * u + s * v + ox, -s * u + c * v + oy], axis=1).astype(np.float32)
+
+
+def bake_asset(
+    mesh: str | os.PathLike[str],
+    *,
+    texture: str | os.PathLike[str] | None = None,
+    level: int | None = None,
+    auto: bool = False,
+    texels_per_microtri: float = 2.0,
+    max_level: int = 8,
+    format: int = 4,
+    cutoff: float | None = None,
+    compare: Literal["gt", "ge"] | None = None,
+    filter: Literal["linear", "nearest"] | None = None,
+    address: Any = None,
+    promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque",
+    include_blend: bool = False,
+    mips: int = 1,
+    max_array_bytes: int | None = None,
+    special_indices: bool = True,
+    dedup: bool = True,
+    threads: int = 1,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> AssetBake:
+    """Bakes every eligible primitive of a glTF/GLB, or an OBJ with ``texture``.
+
+    ``level`` (default 4) or ``auto`` (from texel density, see :func:`omm.auto_levels`);
+    ``cutoff`` / ``compare`` / ``filter`` / ``address`` override what the file says.
+    ``progress(done, total, what)`` is called around each primitive.
+    """
+    path = Path(mesh)
+    if level is not None and not 0 <= level <= omm.MAX_LEVEL:
+        raise omm.OmmError(f"subdivision level must be 0..{omm.MAX_LEVEL}, not {level}")
+    common: dict[str, Any] = {
+        "format": format,
+        "promotion": promotion,
+        "max_array_bytes": max_array_bytes,
+        "special_indices": special_indices,
+        "dedup": dedup,
+        "threads": threads,
+    }
+
+    def levels_for(idx: npt.NDArray[np.uint32], uv: npt.NDArray[np.float32], shape: tuple[int, int]) -> Any:
+        if auto:
+            return omm.auto_levels(
+                idx, uv, shape[1], shape[0], texels_per_microtri=texels_per_microtri, max_level=max_level
+            )
+        return 4 if level is None else level
+
+    warnings: list[str] = []
+    if path.suffix.lower() == ".obj":
+        if texture is None:
+            raise omm.OmmError(f"{path}: an OBJ needs --texture (the alpha image)")
+        idx, uv = read_obj(path)
+        a = images.load_alpha(texture)
+        if not a.has_alpha:
+            warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
+        chain = images.mip_chain(a.alpha, mips)
+        if progress:
+            progress(0, 1, f"{path.name}")
+        b = omm.bake(
+            idx,
+            uv,
+            chain,
+            level=levels_for(idx, uv, a.alpha.shape),
+            cutoff=0.5 if cutoff is None else cutoff,
+            compare=compare or "gt",
+            filter=filter or "linear",
+            address=address or "wrap",
+            **common,
+        )
+        if progress:
+            progress(1, 1, f"{path.name}")
+        _nonfinite_warning(b, path.name, warnings)
+        single = BakedPrimitive(
+            0,
+            0,
+            path.stem,
+            None,
+            "MASK",
+            0.5 if cutoff is None else cutoff,
+            compare or "gt",
+            str(texture),
+            b,
+            uv,
+            idx,
+            a.alpha.shape,
+        )
+        return AssetBake(path, "obj", None, [single], warnings)
+
+    if path.suffix.lower() not in (".gltf", ".glb"):
+        raise omm.OmmError(f"{path}: meshes are .gltf, .glb or .obj")
+    doc = gltf.load(path)
+    js = doc.json
+    jobs: list[tuple[int, int, dict[str, Any], dict[str, Any]]] = []
+    for mi, m in enumerate(js.get("meshes", [])):
+        for pi, prim in enumerate(m.get("primitives", [])):
+            if "material" not in prim:
+                continue
+            mat = js["materials"][prim["material"]]
+            mode = mat.get("alphaMode", "OPAQUE")
+            where = f"mesh {mi} ({m.get('name', '')}) primitive {pi}, material {mat.get('name', prim['material'])!r}"
+            if mode == "BLEND" and not include_blend:
+                warnings.append(f"{where}: alphaMode BLEND is not baked (use --include-blend)")
+                continue
+            if mode not in ("MASK", "BLEND"):
+                continue
+            if prim.get("mode", 4) != 4:
+                warnings.append(f"{where}: mode {prim.get('mode')} is not TRIANGLES; skipped")
+                continue
+            jobs.append((mi, pi, prim, mat))
+    if not jobs:
+        warnings.append(f"{path}: no primitive with alphaMode MASK" + ("" if include_blend else " (BLEND skipped)"))
+    cache: dict[tuple[int, int | None], images.Alpha] = {}
+    baked: list[BakedPrimitive] = []
+    for k, (mi, pi, prim, mat) in enumerate(jobs):
+        where = f"mesh {mi} primitive {pi}"
+        if progress:
+            progress(k, len(jobs), where)
+        pbr = mat.get("pbrMetallicRoughness", {})
+        factor = float(pbr.get("baseColorFactor", [1, 1, 1, 1])[3])
+        tex_ref = pbr.get("baseColorTexture")
+        tt = (tex_ref or {}).get("extensions", {}).get("KHR_texture_transform", {})
+        set_index = int(tt.get("texCoord", (tex_ref or {}).get("texCoord", 0)))
+        attr = f"TEXCOORD_{set_index}"
+        if attr not in prim["attributes"]:
+            raise omm.OmmError(f"{path}: {where} has no {attr} (no UVs to bake over)")
+        uv = np.asarray(doc.accessor(prim["attributes"][attr]), np.float32).reshape(-1, 2)
+        if tt:
+            uv = _texture_transform(uv, tt)
+        if "indices" in prim:
+            flat = np.asarray(doc.accessor(prim["indices"]), np.int64).reshape(-1)
+        else:
+            flat = np.arange(len(uv), dtype=np.int64)
+        idx = flat[: len(flat) // 3 * 3].reshape(-1, 3).astype(np.uint32)
+        mode_u: Any = "wrap"
+        mode_v: Any = "wrap"
+        filt: Any = "linear"
+        tex_name = "(no texture: baseColorFactor alpha)"
+        if tex_ref is not None:
+            t = js["textures"][tex_ref["index"]]
+            if "source" not in t:
+                raise omm.OmmError(f"{path}: texture {tex_ref['index']} has no source image (an extension image?)")
+            sampler = js.get("samplers", [])[t["sampler"]] if "sampler" in t else {}
+            mode_u, mode_v = (
+                _WRAP.get(sampler.get("wrapS", 10497), "wrap"),
+                _WRAP.get(sampler.get("wrapT", 10497), "wrap"),
+            )
+            filt = "nearest" if sampler.get("magFilter") in _NEAREST_FILTERS else "linear"
+            key = (t["source"], None)
+            if key not in cache:
+                data, suffix, name = doc.image(t["source"])
+                cache[key] = images.load_alpha_bytes(data, suffix, name)
+            a = cache[key]
+            tex_name = a.source
+            if not a.has_alpha and mat.get("alphaMode") == "MASK":
+                warnings.append(
+                    f"{where}: the MASK material's texture {a.source} has no alpha channel; alpha is the"
+                    f" baseColorFactor alone ({factor}), so the result is uniform"
+                )
+            alpha = a.alpha * np.float32(factor) if factor != 1.0 else a.alpha
+        else:
+            alpha = np.full((1, 1), factor, np.float32)
+        cut = (
+            cutoff
+            if cutoff is not None
+            else (0.5 if mat.get("alphaMode") == "BLEND" else float(mat.get("alphaCutoff", 0.5)))
+        )
+        cmp_ = compare or "ge"
+        b = omm.bake(
+            idx,
+            uv,
+            images.mip_chain(alpha, mips),
+            level=levels_for(idx, uv, alpha.shape),
+            cutoff=cut,
+            compare=cmp_,
+            filter=filter or filt,
+            address=address or (mode_u, mode_v),
+            **common,
+        )
+        _nonfinite_warning(b, where, warnings)
+        name = js["meshes"][mi].get("name", f"mesh{mi}")
+        baked.append(
+            BakedPrimitive(
+                mi,
+                pi,
+                name,
+                mat.get("name"),
+                mat.get("alphaMode", "OPAQUE"),
+                cut,
+                cmp_,
+                tex_name,
+                b,
+                uv,
+                idx,
+                alpha.shape,
+            )
+        )
+    if progress:
+        progress(len(jobs), len(jobs), "done")
+    return AssetBake(path, "gltf", doc, baked, warnings)
+
+
+def _nonfinite_warning(b: omm.Bake, where: str, warnings: list[str]) -> None:
+    if b.nonfinite_triangles:
+        warnings.append(f"{where}: {b.nonfinite_triangles} triangles have NaN/Inf UVs (special index -4)")
+
+
+def write_raw(asset: AssetBake, directory: str | os.PathLike[str]) -> list[Path]:
+    """Per primitive, the API-ready arrays: ``<n>.array.bin``, ``<n>.descriptors.bin``
+    (8-byte records), ``<n>.indices.bin`` (int16 or int32), ``<n>.array_usage.bin`` and
+    ``<n>.index_usage.bin`` (12-byte VkMicromapUsage records), and ``<n>.json``."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    out = []
+    for k, p in enumerate(asset.primitives):
+        stem = f"{k:03d}_mesh{p.mesh}_prim{p.primitive}"
+        b = p.bake
+        files = {
+            "array.bin": b.array,
+            "descriptors.bin": b.descriptor_bytes(),
+            "indices.bin": b.index_buffer(),
+            "array_usage.bin": b.array_usage().tobytes(),
+            "index_usage.bin": b.index_usage().tobytes(),
+        }
+        for name, data in files.items():
+            (d / f"{stem}.{name}").write_bytes(data)
+            out.append(d / f"{stem}.{name}")
+        meta = {
+            "mesh": p.mesh,
+            "primitive": p.primitive,
+            "index_format": b.index_format,
+            "format": b.format,
+            "cutoff": p.cutoff,
+            "compare": p.compare,
+            **b.stats(),
+        }
+        (d / f"{stem}.json").write_text(json.dumps(meta, indent=2))
+        out.append(d / f"{stem}.json")
+    return out
+
+
+_COLOURS = np.array([[20, 20, 20, 255], [240, 240, 240, 255], [235, 120, 30, 255], [40, 130, 235, 255]], np.uint8)
+
+
+def render_preview(asset: AssetBake, *, size: int = 1024) -> npt.NDArray[np.uint8]:
+    """(size, size, 4) RGBA of the states over the UV square [0, 1)^2 (each triangle moved
+    by whole tiles to its centroid's): T dark grey, O light grey, UT orange, UO blue, transparent
+    where no triangle is; row 0 is v = 0 (the texture's top row)."""
+    img = np.zeros((size, size, 4), np.uint8)  # transparent where no triangle is
+    for p in asset.primitives:
+        b = p.bake
+        uv = p.uvs.astype(np.float64)
+        for t, tri in enumerate(p.indices):
+            q = uv[tri]
+            if not np.all(np.isfinite(q)):
+                continue
+            q = q - np.floor(q.mean(axis=0))  # wrap into the unit square
+            px = q * size
+            x0, y0 = np.floor(px.min(axis=0)).astype(int)
+            x1, y1 = np.ceil(px.max(axis=0)).astype(int)
+            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size), min(y1, size)
+            if x0 >= x1 or y0 >= y1:
+                continue
+            gx, gy = np.meshgrid(np.arange(x0, x1) + 0.5, np.arange(y0, y1) + 0.5)
+            e1, e2 = px[1] - px[0], px[2] - px[0]
+            det = e1[0] * e2[1] - e1[1] * e2[0]
+            if det == 0:
+                continue
+            rx, ry = gx - px[0, 0], gy - px[0, 1]
+            bu = (rx * e2[1] - ry * e2[0]) / det
+            bv = (e1[0] * ry - e1[1] * rx) / det
+            inside = (bu >= 0) & (bv >= 0) & (bu + bv <= 1)
+            if not inside.any():
+                continue
+            level = int(b.levels[t])
+            cells = np.asarray(
+                _native.grid_bird_triangles_at(bu[inside].astype(np.float32), bv[inside].astype(np.float32), level)
+            )
+            states = b.states(t)[cells]
+            img[gy[inside].astype(int), gx[inside].astype(int)] = _COLOURS[states]
+    return img

@@ -23,10 +23,12 @@
 #include <cmath>
 #include <cstring>
 #include <memory>
+#include <new>
 #include <unordered_map>
 #include <vector>
 
 #include "microbake/omm.h"
+#include "microbake/pages.h"
 #include "workers.h"
 
 namespace microbake::omm {
@@ -413,16 +415,12 @@ class TriangleBaker {
   }
 
   // Bakes the level-L states of subtree `index` at `depth` (depth < L, or 0) of the triangle
-  // with corners c into its leaves' bytes of `block` (4-state packing, 2 bits per state).
+  // with corners c into its leaves' bytes of `block` (4-state packing, 2 bits per state),
+  // which must be zero.
   void bake(const UV c[3], uint32_t level, uint32_t depth, uint64_t index, uint8_t* block, uint64_t counts[4]) {
     level_ = level;
     block_ = block;
     counts_ = counts;
-    const uint64_t leaves = uint64_t(1) << (2 * (level - depth));
-    if (leaves >= 4)
-      std::memset(block + index * leaves / 4, 0, leaves / 4);
-    else
-      block[0] = 0;
     UV a = c[0], b = c[1], cc = c[2];
     for (uint32_t d = depth; d-- > 0;) {  // the subtree's corners, digit by digit from the top
       const UV ab{0.5 * (a.u + b.u), 0.5 * (a.v + b.v)}, bc{0.5 * (b.u + cc.u), 0.5 * (b.v + cc.v)},
@@ -544,6 +542,24 @@ class TriangleBaker {
   uint64_t* counts_ = nullptr;
 };
 
+// A zero-filled byte buffer from allocate_pages (populated, huge pages where available).
+class PageBuffer {
+ public:
+  PageBuffer(uint64_t bytes, uint32_t threads) : bytes_(std::max<uint64_t>(1, bytes)) {
+    data_ = static_cast<uint8_t*>(allocate_pages(bytes_, threads));
+    if (!data_) throw std::bad_alloc();
+  }
+  PageBuffer(const PageBuffer&) = delete;
+  PageBuffer& operator=(const PageBuffer&) = delete;
+  ~PageBuffer() { release_pages(data_, bytes_); }
+  uint8_t* data() { return data_; }
+  const uint8_t* data() const { return data_; }
+
+ private:
+  uint64_t bytes_;
+  uint8_t* data_;
+};
+
 uint64_t hash_bytes(const uint8_t* p, size_t n) {
   uint64_t h = 1469598103934665603ull;  // FNV-1a, 8 bytes at a time
   size_t i = 0;
@@ -638,7 +654,8 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
   // Scratch: every bake's 4-state block.
   std::vector<uint64_t> start(B + 1, 0);
   for (uint32_t b = 0; b < B; ++b) start[b + 1] = start[b] + block_bytes(Format::FourState, in.levels[bake_tri[b]]);
-  std::unique_ptr<uint8_t[]> scratch(new uint8_t[std::max<uint64_t>(1, start[B])]);
+  detail::Workers workers(opt.threads);
+  PageBuffer scratch(start[B], opt.threads);
   // Tasks: whole bakes when there are plenty, else subtrees of up to three levels down (so
   // a few large triangles still spread over the threads); each writes only its own leaves.
   struct Task {
@@ -654,56 +671,72 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
   }
   std::vector<std::array<uint64_t, 4>> counts(tasks.size(), {0, 0, 0, 0});
   {
-    detail::Workers workers(opt.threads);
-    workers.parallel_for(uint32_t(tasks.size()), [&](uint32_t k) {
-      const Task& task = tasks[k];
-      const uint32_t t = bake_tri[task.bake];
-      UV c[3];
-      for (int i = 0; i < 3; ++i)
-        c[i] = {in.uvs[2 * size_t(in.indices[3 * t + i])], in.uvs[2 * size_t(in.indices[3 * t + i]) + 1]};
-      TriangleBaker(textures, opt)
-          .bake(c, in.levels[t], task.depth, task.index, scratch.get() + start[task.bake], counts[k].data());
-    });
+    workers.parallel_for(
+        uint32_t(tasks.size()),
+        [&](uint32_t k) {
+          const Task& task = tasks[k];
+          const uint32_t t = bake_tri[task.bake];
+          UV c[3];
+          for (int i = 0; i < 3; ++i)
+            c[i] = {in.uvs[2 * size_t(in.indices[3 * t + i])], in.uvs[2 * size_t(in.indices[3 * t + i]) + 1]};
+          TriangleBaker(textures, opt)
+              .bake(c, in.levels[t], task.depth, task.index, scratch.data() + start[task.bake], counts[k].data());
+        },
+        1, 1);  // one task at a time: their costs differ by orders of magnitude
   }
   std::vector<std::array<uint64_t, 4>> bake_counts(B, {0, 0, 0, 0});
   for (size_t k = 0; k < tasks.size(); ++k)
     for (int i = 0; i < 4; ++i) bake_counts[tasks[k].bake][i] += counts[k][i];
 
-  // Per bake: the output block (2-state packed if asked) or a special index.
+  // Per bake: the output block (2-state packed if asked) or a special index; and its hash.
   const bool two = opt.format == Format::TwoState;
   std::vector<int32_t> special(B, 0);  // < 0: special index
+  std::vector<uint64_t> hash(B, 0);
   std::vector<uint64_t> ostart(B + 1, 0);
   for (uint32_t b = 0; b < B; ++b) ostart[b + 1] = ostart[b] + block_bytes(opt.format, in.levels[bake_tri[b]]);
-  std::unique_ptr<uint8_t[]> blocks(new uint8_t[std::max<uint64_t>(1, ostart[B])]);
-  for (uint32_t b = 0; b < B; ++b) {
+  // 4-state blocks are the scratch itself; 2-state ones are packed into their own buffer
+  PageBuffer packed(two ? ostart[B] : 0, opt.threads);
+  const uint8_t* blocks = two ? packed.data() : scratch.data();
+  static constexpr auto kLow = [] {  // bit 0 of each 2-bit state of a byte -> 4 bits
+    std::array<uint8_t, 256> t{};
+    for (uint32_t v = 0; v < 256; ++v) t[v] = uint8_t((v & 1) | ((v >> 1) & 2) | ((v >> 2) & 4) | ((v >> 3) & 8));
+    return t;
+  }();
+  workers.parallel_for(B, [&](uint32_t b) {
     const uint32_t lv = in.levels[bake_tri[b]];
     const uint64_t n = uint64_t(1) << (2 * lv);
-    const uint8_t* src = scratch.get() + start[b];
-    uint8_t* dst = blocks.get() + ostart[b];
-    std::memset(dst, 0, ostart[b + 1] - ostart[b]);
-    // uniform block?
-    const uint32_t first = src[0] & 3;
+    const uint8_t* src = scratch.data() + start[b];
+    const uint64_t len = ostart[b + 1] - ostart[b];
+    uint32_t first = src[0] & 3;
     bool uniform = true;
     if (two) {
-      const uint32_t f1 = first & 1;
-      for (uint64_t i = 0; i < n && uniform; ++i) uniform = ((src[i >> 2] >> (2 * (i & 3))) & 1) == f1;
-      if (uniform && opt.special_indices) special[b] = f1 ? kFullyOpaque : kFullyTransparent;
+      uint8_t* dst = packed.data() + ostart[b];
+      if (n >= 8) {
+        for (uint64_t j = 0; j < len; ++j) dst[j] = uint8_t(kLow[src[2 * j]] | (kLow[src[2 * j + 1]] << 4));
+        const uint8_t all = (first & 1) ? 0xFF : 0x00;
+        uint32_t differ = 0;
+        for (uint64_t j = 0; j < len; ++j) differ |= uint32_t(dst[j] != all);
+        uniform = differ == 0;
+      } else {
+        const uint8_t mask = uint8_t((1u << n) - 1);
+        dst[0] = uint8_t(kLow[src[0]] & mask);
+        uniform = dst[0] == 0 || dst[0] == mask;
+      }
+      first &= 1;
+      if (uniform && opt.special_indices) special[b] = first ? kFullyOpaque : kFullyTransparent;
     } else {
       if (n >= 4) {
         const uint8_t pat = uint8_t(first * 0x55);
-        for (uint64_t i = 0; i < n / 4 && uniform; ++i) uniform = src[i] == pat;
+        uint32_t differ = 0;
+        for (uint64_t j = 0; j < len; ++j) differ |= uint32_t(src[j] != pat);
+        uniform = differ == 0;
       } else {
-        for (uint64_t i = 0; i < n && uniform; ++i) uniform = ((src[0] >> (2 * i)) & 3) == first;
+        uniform = true;  // one state
       }
       if (uniform && opt.special_indices) special[b] = -int32_t(first) - 1;
     }
-    if (special[b]) continue;
-    if (two) {
-      for (uint64_t i = 0; i < n; ++i) dst[i >> 3] |= uint8_t(((src[i >> 2] >> (2 * (i & 3))) & 1) << (i & 7));
-    } else {
-      std::memcpy(dst, src, ostart[b + 1] - ostart[b]);
-    }
-  }
+    if (!special[b] && opt.dedup) hash[b] = hash_bytes(blocks + ostart[b], len) * 31 + lv;
+  });
 
   // Distinct blocks (byte comparison), in first-use order over the triangles.
   std::vector<uint32_t> omm_of_bake(B, UINT32_MAX);
@@ -713,15 +746,15 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     for (uint32_t t = 0; t < T; ++t) {
       const uint32_t b = bake_of[t];
       if (b == UINT32_MAX || special[b] || omm_of_bake[b] != UINT32_MAX) continue;
-      const uint8_t* p = blocks.get() + ostart[b];
+      const uint8_t* p = blocks + ostart[b];
       const size_t len = ostart[b + 1] - ostart[b];
       const uint32_t lv = in.levels[bake_tri[b]];
       uint32_t found = UINT32_MAX;
       if (opt.dedup) {
-        auto& bucket = by_hash[hash_bytes(p, len) * 31 + lv];
+        auto& bucket = by_hash[hash[b]];
         for (const uint32_t o : bucket) {
           const uint32_t ob = omm_bake[o];
-          if (in.levels[bake_tri[ob]] == lv && std::memcmp(blocks.get() + ostart[ob], p, len) == 0) {
+          if (in.levels[bake_tri[ob]] == lv && std::memcmp(blocks + ostart[ob], p, len) == 0) {
             found = o;
             break;
           }
@@ -743,29 +776,27 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     return in.levels[bake_tri[omm_bake[x]]] > in.levels[bake_tri[omm_bake[y]]];
   });
   std::vector<uint32_t> slot(O);
-  uint64_t offset = 0;
+  std::vector<uint64_t> place(O + 1, 0);  // by layout position
   for (uint32_t k = 0; k < O; ++k) {
     const uint32_t b = omm_bake[order[k]];
-    offset += ostart[b + 1] - ostart[b];
+    slot[order[k]] = k;
+    place[k + 1] = place[k] + (ostart[b + 1] - ostart[b]);
   }
+  const uint64_t offset = place[O];
   if (offset > out.array_capacity || offset > UINT32_MAX) {
     r.status = BakeStatus::BufferTooSmall;
     r.array_size = offset;
     return r;
   }
-  offset = 0;
-  for (uint32_t k = 0; k < O; ++k) {
-    const uint32_t o = order[k], b = omm_bake[o];
-    slot[o] = k;
-    const uint64_t len = ostart[b + 1] - ostart[b];
-    std::memcpy(out.array + offset, blocks.get() + ostart[b], len);
-    const uint32_t off32 = uint32_t(offset);
+  workers.parallel_for(O, [&](uint32_t k) {
+    const uint32_t b = omm_bake[order[k]];
+    std::memcpy(out.array + place[k], blocks + ostart[b], place[k + 1] - place[k]);
+    const uint32_t off32 = uint32_t(place[k]);
     const uint16_t lv = in.levels[bake_tri[b]], fmt = uint16_t(opt.format);
     std::memcpy(out.descriptors + 8 * size_t(k), &off32, 4);
     std::memcpy(out.descriptors + 8 * size_t(k) + 4, &lv, 2);
     std::memcpy(out.descriptors + 8 * size_t(k) + 6, &fmt, 2);
-    offset += len;
-  }
+  });
   for (uint32_t t = 0; t < T; ++t) {
     const uint32_t b = bake_of[t];
     if (b == UINT32_MAX) {

@@ -40,15 +40,17 @@ class Workers {
 
   // fn(i) for i in 0..count-1. The first exception an item throws is rethrown here, after
   // every thread has left the loop. Loops of fewer than `grain` items per thread run on the
-  // calling thread alone (for cheap items, waking the others would cost more).
+  // calling thread alone (for cheap items, waking the others would cost more). `chunk`
+  // items are handed out at a time (0: up to 64, for cheap items; 1 for items of very
+  // different cost).
   template <class Fn>
-  void parallel_for(uint32_t count, Fn&& fn, uint32_t grain = 1) {
+  void parallel_for(uint32_t count, Fn&& fn, uint32_t grain = 1, uint32_t chunk = 0) {
     if (threads_ == 1 || count < 2 || uint64_t(count) < uint64_t(grain) * threads_) {
       for (uint32_t i = 0; i < count; ++i) fn(i);
       return;
     }
     // Chunks of consecutive items keep the shared counter and the output cache lines quiet.
-    chunk_ = std::max<uint32_t>(1, std::min<uint32_t>(64, count / (threads_ * 8)));
+    chunk_ = chunk ? chunk : std::max<uint32_t>(1, std::min<uint32_t>(64, count / (threads_ * 8)));
     count_ = count;
     next_.store(0, std::memory_order_relaxed);
     call_ = [](void* f, uint32_t i) { (*static_cast<std::remove_reference_t<Fn>*>(f))(i); };

@@ -79,24 +79,51 @@ def main() -> None:
     synth = load_case("synth10k")
     for level in (4, 6) if args.quick else (4, 6, 8):
         for fmt in (2, 4):
-            rows.append(bake_row("synth10k", synth.uvs, synth.indices, synth.alpha, level, fmt, args.repeat,
-                                 baseline=fmt == 4 and level <= 6))  # fmt: skip
+            rows.append(
+                bake_row(
+                    "synth10k",
+                    synth.uvs,
+                    synth.indices,
+                    synth.alpha,
+                    level,
+                    fmt,
+                    args.repeat,
+                    baseline=fmt == 4 and level <= 6,
+                )
+            )
     gvf = load_case("GlassVaseFlowers")
     for level in (6, 8):
-        rows.append(bake_row("GlassVaseFlowers leaves", gvf.uvs, gvf.indices, gvf.alpha, level, 4, args.repeat,
-                             baseline=level == 6))  # fmt: skip
+        rows.append(
+            bake_row(
+                "GlassVaseFlowers leaves", gvf.uvs, gvf.indices, gvf.alpha, level, 4, args.repeat, baseline=level == 6
+            )
+        )
     one = np.array([[0, 0], [1, 0], [0, 1]], np.float32)
     for level in (8, 9) if args.quick else (8, 9, 10, 11, 12):
-        rows.append(bake_row("one leaf triangle", one, np.array([[0, 1, 2]], np.uint32), gvf.alpha, level, 4,
-                             args.repeat, baseline=level <= 10))  # fmt: skip
+        rows.append(
+            bake_row(
+                "one leaf triangle",
+                one,
+                np.array([[0, 1, 2]], np.uint32),
+                gvf.alpha,
+                level,
+                4,
+                args.repeat,
+                baseline=level <= 10,
+            )
+        )
     for threads in (1, 2):
         t, a = timed(lambda th=threads: omm_assets.bake_asset(GVF, auto=True, threads=th), args.repeat)
         if threads == 1:
             asset_row: dict[str, Any] = {"case": "GlassVaseFlowers asset --auto", "level": "auto", "format": 4}
             s = a.stats()
-            asset_row.update(triangles=s["triangles"], omm_count=s["omm_count"], array_bytes=s["array_bytes"],
-                             known_coverage=s["known_coverage"],
-                             levels=a.primitives[0].bake.stats()["levels"])  # fmt: skip
+            asset_row.update(
+                triangles=s["triangles"],
+                omm_count=s["omm_count"],
+                array_bytes=s["array_bytes"],
+                known_coverage=s["known_coverage"],
+                levels=a.primitives[0].bake.stats()["levels"],
+            )
         asset_row[f"bake_{threads}t_s"] = t
     asset_row["two_thread_scaling"] = asset_row["bake_1t_s"] / asset_row["bake_2t_s"]
     rows.append(asset_row)
@@ -106,9 +133,11 @@ def main() -> None:
             if "brute_force_1t_s" in r
             else ""
         )
-        print(f"{r['case']:30s} L{r['level']!s:4s} {r['format']}-state  1t {r['bake_1t_s'] * 1000:9.1f} ms  "
-              f"2t {r['bake_2t_s'] * 1000:9.1f} ms ({r['two_thread_scaling']:.2f}x)  known {100 * r['known_coverage']:.3f} %"
-              + base)  # fmt: skip
+        print(
+            f"{r['case']:30s} L{r['level']!s:4s} {r['format']}-state  1t {r['bake_1t_s'] * 1000:9.1f} ms  "
+            f"2t {r['bake_2t_s'] * 1000:9.1f} ms ({r['two_thread_scaling']:.2f}x)  known {100 * r['known_coverage']:.3f} %"
+            + base
+        )
     if args.json:
         args.json.write_text(json.dumps({"rows": rows}, indent=2) + "\n")
 

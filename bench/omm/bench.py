@@ -135,8 +135,8 @@ def main() -> None:
         )
         print(
             f"{r['case']:30s} L{r['level']!s:4s} {r['format']}-state  1t {r['bake_1t_s'] * 1000:9.1f} ms  "
-            f"2t {r['bake_2t_s'] * 1000:9.1f} ms ({r['two_thread_scaling']:.2f}x)  known {100 * r['known_coverage']:.3f} %"
-            + base
+            f"2t {r['bake_2t_s'] * 1000:9.1f} ms ({r['two_thread_scaling']:.2f}x)  "
+            f"known {100 * r['known_coverage']:.3f} %" + base
         )
     if args.json:
         args.json.write_text(json.dumps({"rows": rows}, indent=2) + "\n")

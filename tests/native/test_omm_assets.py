@@ -220,3 +220,30 @@ def test_preview_shows_the_states():
     assert img.shape == (256, 256, 4)
     colours = {tuple(c) for c in img.reshape(-1, 4)[img.reshape(-1, 4)[:, 3] > 0]}
     assert {(20, 20, 20, 255), (240, 240, 240, 255), (40, 130, 235, 255)} <= colours
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tga", ".tif", ".exr"])
+def test_textures_load_through_openimageio(tmp_path, suffix):
+    import OpenImageIO as oiio
+
+    rng = np.random.default_rng(3)
+    a8 = (rng.random((8, 12)) * 255).astype(np.uint8)
+    rgba = np.dstack([np.zeros((8, 12, 3), np.uint8), a8])
+    path = tmp_path / f"t{suffix}"
+    if suffix == ".exr":
+        px = rgba.astype(np.float32) / 255
+        fmt = oiio.FLOAT
+    else:
+        px, fmt = rgba, oiio.UINT8
+    spec = oiio.ImageSpec(12, 8, 4, fmt)
+    spec.alpha_channel = 3
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec) and out.write_image(px)
+    out.close()
+    got = images.load_alpha(path)
+    assert got.has_alpha and got.alpha.shape == (8, 12)
+    want = a8.astype(np.float32) / np.float32(255)
+    if suffix == ".exr":
+        assert np.allclose(got.alpha, want, atol=1e-3)  # half floats
+    else:
+        assert np.array_equal(got.alpha, want)

@@ -35,7 +35,7 @@ using U64 = nb::ndarray<const uint64_t, nb::ndim<1>, nb::c_contig, nb::device::c
 using U16 = nb::ndarray<const uint16_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using F32 = nb::ndarray<const float, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using F64 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Image2D = nb::ndarray<const float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Image2D = nb::ndarray<nb::ndim<2>, nb::c_contig, nb::device::cpu>;  // float32 or uint8
 using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
 void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
@@ -79,9 +79,8 @@ struct RawArray {
   T* data;
   size_t size;
   Block* block;
-  explicit RawArray(size_t n, uint32_t threads = 1)
-      : data(nullptr), size(n), block(new Block{nullptr, std::max<size_t>(1, n * sizeof(T))}) {
-    block->base = mb::allocate_pages(block->bytes, threads);
+  explicit RawArray(size_t n) : data(nullptr), size(n), block(new Block{nullptr, std::max<size_t>(1, n * sizeof(T))}) {
+    block->base = mb::allocate_pages(block->bytes);
     if (!block->base) {
       delete block;
       throw std::bad_alloc();
@@ -248,7 +247,14 @@ std::vector<omm::Image> omm_images(const std::vector<Image2D>& images) {
   for (const Image2D& im : images) {
     if (im.shape(0) == 0 || im.shape(1) == 0 || im.shape(0) > (1u << 16) || im.shape(1) > (1u << 16))
       throw nb::value_error("alpha images are 1..65536 texels on each side");
-    out.push_back({uint32_t(im.shape(1)), uint32_t(im.shape(0)), im.data()});
+    omm::Image img{uint32_t(im.shape(1)), uint32_t(im.shape(0)), nullptr, nullptr};
+    if (im.dtype() == nb::dtype<float>())
+      img.alpha = static_cast<const float*>(im.data());
+    else if (im.dtype() == nb::dtype<uint8_t>())
+      img.alpha_u8 = static_cast<const uint8_t*>(im.data());
+    else
+      throw nb::value_error("alpha images are float32 or uint8");
+    out.push_back(img);
   }
   return out;
 }
@@ -526,7 +532,7 @@ NB_MODULE(_native, m) {
         // the bound is far above the usual size and the bytes are copied out: not populated
         std::unique_ptr<uint8_t[]> data(new uint8_t[bound]);
         RawArray<uint32_t> byte_offsets(t);
-        RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0), threads);
+        RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
         if (offsets || values.shape(0) != needed)  // values outside every triangle pass through
           std::memcpy(decoded.data, values.data(), values.shape(0) * sizeof(uint16_t));
         dispc1::MeshOutput out{data.get(), bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};

@@ -34,11 +34,11 @@ class BigArray {
   BigArray(const BigArray&) = delete;
   BigArray& operator=(const BigArray&) = delete;
   ~BigArray() { release_pages(data_, bytes_); }
-  void allocate(size_t count, uint32_t threads) {
+  void allocate(size_t count) {
     release_pages(data_, bytes_);
     data_ = nullptr;
     bytes_ = std::max<size_t>(1, count * sizeof(T));
-    data_ = static_cast<T*>(allocate_pages(bytes_, threads));
+    data_ = static_cast<T*>(allocate_pages(bytes_));
     if (!data_) throw std::bad_alloc();
     size_ = count;
   }
@@ -134,7 +134,7 @@ class MeshCompressor {
 
     coded_.assign(t_, 0);
     passing_.assign(t_, 0);
-    edge_dec_.allocate(3 * size_t(t_) * kEdgeStride, workers_.threads());
+    edge_dec_.allocate(3 * size_t(t_) * kEdgeStride);
     disagree_.assign(adj_.size(), 0);
     format_.assign(t_, 0);
     slot_.assign(t_, nullptr);
@@ -143,7 +143,7 @@ class MeshCompressor {
     if (direct_) {
       dec_ = out_.decoded;
     } else {
-      decoded_.allocate(work_.size(), workers_.threads());
+      decoded_.allocate(work_.size());
       dec_ = decoded_.data();
     }
 
@@ -192,8 +192,8 @@ class MeshCompressor {
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    work_.allocate(total, workers_.threads());
-    constrained_.allocate(total, workers_.threads());
+    work_.allocate(total);
+    constrained_.allocate(total);
   }
 
   // Copies the inputs of triangles [first, last) into work_ (bird order); false when a value
@@ -473,7 +473,7 @@ class MeshCompressor {
   std::vector<uint32_t> pass(const std::vector<uint32_t>& pending, BlockFormat f, bool last, MeshResult& r) {
     const uint32_t size = triangle_bytes(f, level(pending[0]));
     pass_buffers_.push_back(std::make_unique<BigArray<uint8_t>>());
-    pass_buffers_.back()->allocate(pending.size() * size_t(size), workers_.threads());
+    pass_buffers_.back()->allocate(pending.size() * size_t(size));
     for (size_t i = 0; i < pending.size(); ++i) slot_[pending[i]] = pass_buffers_.back()->data() + i * size;
     std::vector<uint8_t> ok(pending.size(), 0);
     workers_.parallel_for(uint32_t(pending.size()), [&](uint32_t i) { ok[i] = try_format(pending[i], f); });

@@ -115,19 +115,34 @@ struct Axis {
 // One image with its addressing and min/max pyramid.
 class Texture {
  public:
-  Texture(const Image& img, const BakeOptions& opt)
+  // `workers` (optional) share the pyramid's rows.
+  Texture(const Image& img, const BakeOptions& opt, detail::Workers* workers = nullptr)
       : img_(img), ax_{opt.address_u, img.width}, ay_{opt.address_v, img.height}, border_(opt.border_alpha) {
+    alpha_ = img.alpha;
+    if (!alpha_) {  // UNORM8: byte / 255, as a shader's sampler sees it
+      own_.resize(size_t(img.width) * img.height);
+      auto convert = [&](uint32_t y) {
+        const uint8_t* src = img.alpha_u8 + size_t(y) * img.width;
+        float* dst = own_.data() + size_t(y) * img.width;
+        for (uint32_t x = 0; x < img.width; ++x) dst[x] = float(src[x]) / 255.0f;
+      };
+      if (workers && own_.size() >= 65536)
+        workers->parallel_for(img.height, convert);
+      else
+        for (uint32_t y = 0; y < img.height; ++y) convert(y);
+      alpha_ = own_.data();
+    }
     // level 0 is the image itself (min = max = alpha); level k holds min/max of 2^k x 2^k
     // texels
     uint32_t w = img.width, h = img.height;
     levels_.push_back({w, h, {}, {}});
     while (w > 1 || h > 1) {
       const Level& p = levels_.back();
-      const float* pmn = levels_.size() == 1 ? img.alpha : p.mn.data();
-      const float* pmx = levels_.size() == 1 ? img.alpha : p.mx.data();
+      const float* pmn = levels_.size() == 1 ? alpha_ : p.mn.data();
+      const float* pmx = levels_.size() == 1 ? alpha_ : p.mx.data();
       const uint32_t w2 = (w + 1) / 2, h2 = (h + 1) / 2;
       Level q{w2, h2, std::vector<float>(size_t(w2) * h2), std::vector<float>(size_t(w2) * h2)};
-      for (uint32_t y = 0; y < h2; ++y) {
+      auto row = [&, w, h, w2](uint32_t y) {
         const size_t r0 = size_t(2 * y) * w, r1 = size_t(std::min(2 * y + 1, h - 1)) * w;
         for (uint32_t x = 0; x < w2; ++x) {
           const uint32_t x0 = 2 * x, x1 = std::min(2 * x + 1, w - 1);
@@ -136,20 +151,24 @@ class Texture {
           q.mx[size_t(y) * w2 + x] =
               std::max(std::max(pmx[r0 + x0], pmx[r0 + x1]), std::max(pmx[r1 + x0], pmx[r1 + x1]));
         }
-      }
+      };
+      if (workers && size_t(w2) * h2 >= 65536)
+        workers->parallel_for(h2, row);
+      else
+        for (uint32_t y = 0; y < h2; ++y) row(y);
       levels_.push_back(std::move(q));
       w = w2, h = h2;
     }
   }
 
-  const float* row(int64_t j) const { return img_.alpha + size_t(j) * img_.width; }
+  const float* row(int64_t j) const { return alpha_ + size_t(j) * img_.width; }
   uint32_t width() const { return img_.width; }
   uint32_t height() const { return img_.height; }
 
   float texel(int64_t i, int64_t j) const {
     const int64_t x = ax_.map(i), y = ay_.map(j);
     if (x < 0 || y < 0) return border_;
-    return img_.alpha[size_t(y) * img_.width + size_t(x)];
+    return alpha_[size_t(y) * img_.width + size_t(x)];
   }
 
   // Min/max of a superset of the texels that integer coordinates [x0, x1] x [y0, y1] reach.
@@ -170,8 +189,8 @@ class Texture {
     uint32_t k = 0;
     while (k + 1 < levels_.size() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)) ++k;
     const Level& l = levels_[k];
-    const float* mn = k ? l.mn.data() : img_.alpha;
-    const float* mx = k ? l.mx.data() : img_.alpha;
+    const float* mn = k ? l.mn.data() : alpha_;
+    const float* mx = k ? l.mx.data() : alpha_;
     for (int64_t y = y0 >> k; y <= (y1 >> k); ++y)
       for (int64_t x = x0 >> k; x <= (x1 >> k); ++x) {
         lo = std::min(lo, mn[size_t(y) * l.w + size_t(x)]);
@@ -180,6 +199,8 @@ class Texture {
   }
 
   Image img_;
+  const float* alpha_ = nullptr;  // img_.alpha, or own_ for UNORM8 input
+  std::vector<float> own_;
   Axis ax_, ay_;
   float border_;
   std::vector<Level> levels_;
@@ -545,8 +566,8 @@ class TriangleBaker {
 // A zero-filled byte buffer from allocate_pages (populated, huge pages where available).
 class PageBuffer {
  public:
-  PageBuffer(uint64_t bytes, uint32_t threads) : bytes_(std::max<uint64_t>(1, bytes)) {
-    data_ = static_cast<uint8_t*>(allocate_pages(bytes_, threads));
+  explicit PageBuffer(uint64_t bytes) : bytes_(std::max<uint64_t>(1, bytes)) {
+    data_ = static_cast<uint8_t*>(allocate_pages(bytes_));
     if (!data_) throw std::bad_alloc();
   }
   PageBuffer(const PageBuffer&) = delete;
@@ -605,10 +626,12 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     if (in.indices[i] >= in.vertex_count) return r.status = BakeStatus::BadIndex, r;
   if (in.image_count == 0) return r.status = BakeStatus::BadImage, r;
   for (uint32_t m = 0; m < in.image_count; ++m)
-    if (!in.images[m].width || !in.images[m].height || !in.images[m].alpha) return r.status = BakeStatus::BadImage, r;
+    if (!in.images[m].width || !in.images[m].height || !in.images[m].alpha == !in.images[m].alpha_u8)
+      return r.status = BakeStatus::BadImage, r;
+  detail::Workers workers(opt.threads);
   std::vector<Texture> textures;
   textures.reserve(in.image_count);
-  for (uint32_t m = 0; m < in.image_count; ++m) textures.emplace_back(in.images[m], opt);
+  for (uint32_t m = 0; m < in.image_count; ++m) textures.emplace_back(in.images[m], opt, &workers);
 
   // Distinct bakes: bit-identical UVs (in index order) and level, in first-use order.
   struct Key {
@@ -654,8 +677,7 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
   // Scratch: every bake's 4-state block.
   std::vector<uint64_t> start(B + 1, 0);
   for (uint32_t b = 0; b < B; ++b) start[b + 1] = start[b] + block_bytes(Format::FourState, in.levels[bake_tri[b]]);
-  detail::Workers workers(opt.threads);
-  PageBuffer scratch(start[B], opt.threads);
+  PageBuffer scratch(start[B]);
   // Tasks: whole bakes when there are plenty, else subtrees of up to three levels down (so
   // a few large triangles still spread over the threads); each writes only its own leaves.
   struct Task {
@@ -695,7 +717,7 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
   std::vector<uint64_t> ostart(B + 1, 0);
   for (uint32_t b = 0; b < B; ++b) ostart[b + 1] = ostart[b] + block_bytes(opt.format, in.levels[bake_tri[b]]);
   // 4-state blocks are the scratch itself; 2-state ones are packed into their own buffer
-  PageBuffer packed(two ? ostart[B] : 0, opt.threads);
+  PageBuffer packed(two ? ostart[B] : 0);
   const uint8_t* blocks = two ? packed.data() : scratch.data();
   static constexpr auto kLow = [] {  // bit 0 of each 2-bit state of a byte -> 4 bits
     std::array<uint8_t, 256> t{};
@@ -725,18 +747,20 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
       first &= 1;
       if (uniform && opt.special_indices) special[b] = first ? kFullyOpaque : kFullyTransparent;
     } else {
-      if (n >= 4) {
-        const uint8_t pat = uint8_t(first * 0x55);
-        uint32_t differ = 0;
-        for (uint64_t j = 0; j < len; ++j) differ |= uint32_t(src[j] != pat);
-        uniform = differ == 0;
-      } else {
-        uniform = true;  // one state
-      }
+      uniform = bake_counts[b][first] == n;  // the bake counted its states
       if (uniform && opt.special_indices) special[b] = -int32_t(first) - 1;
     }
-    if (!special[b] && opt.dedup) hash[b] = hash_bytes(blocks + ostart[b], len) * 31 + lv;
   });
+  // Hashes, only where another block of the same level could be equal.
+  if (opt.dedup) {
+    std::array<uint32_t, kMaxLevel + 1> per_level{};
+    for (uint32_t b = 0; b < B; ++b) per_level[in.levels[bake_tri[b]]] += special[b] == 0;
+    workers.parallel_for(B, [&](uint32_t b) {
+      const uint32_t lv = in.levels[bake_tri[b]];
+      if (!special[b] && per_level[lv] > 1)
+        hash[b] = hash_bytes(blocks + ostart[b], ostart[b + 1] - ostart[b]) * 31 + lv;
+    });
+  }
 
   // Distinct blocks (byte comparison), in first-use order over the triangles.
   std::vector<uint32_t> omm_of_bake(B, UINT32_MAX);
@@ -788,9 +812,18 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     r.array_size = offset;
     return r;
   }
+  // Copies in pieces of at most 1 MiB, so a few large blocks spread over the threads too.
+  constexpr uint64_t kPiece = uint64_t(1) << 20;
+  std::vector<std::pair<uint32_t, uint64_t>> pieces;  // (layout position, offset in the block)
+  for (uint32_t k = 0; k < O; ++k)
+    for (uint64_t at = 0; at < place[k + 1] - place[k]; at += kPiece) pieces.emplace_back(k, at);
+  workers.parallel_for(uint32_t(pieces.size()), [&](uint32_t i) {
+    const auto [k, at] = pieces[i];
+    const uint32_t b = omm_bake[order[k]];
+    std::memcpy(out.array + place[k] + at, blocks + ostart[b] + at, std::min(kPiece, place[k + 1] - place[k] - at));
+  });
   workers.parallel_for(O, [&](uint32_t k) {
     const uint32_t b = omm_bake[order[k]];
-    std::memcpy(out.array + place[k], blocks + ostart[b], place[k + 1] - place[k]);
     const uint32_t off32 = uint32_t(place[k]);
     const uint16_t lv = in.levels[bake_tri[b]], fmt = uint16_t(opt.format);
     std::memcpy(out.descriptors + 8 * size_t(k), &off32, 4);

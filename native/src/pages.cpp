@@ -5,8 +5,6 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
-#include <thread>
-#include <vector>
 
 #if defined(__linux__)
 #include <sys/mman.h>
@@ -24,7 +22,7 @@ size_t mapped_bytes(size_t bytes) {
 
 }  // namespace
 
-void* allocate_pages(size_t bytes, uint32_t threads) {
+void* allocate_pages(size_t bytes) {
   if (bytes == 0) bytes = 1;
 #if defined(__linux__)
   if (bytes >= kMapThreshold) {
@@ -42,22 +40,14 @@ void* allocate_pages(size_t bytes, uint32_t threads) {
 #if defined(MADV_HUGEPAGE)
     madvise(p, len, MADV_HUGEPAGE);  // advisory: without THP the pages stay 4 KiB
 #endif
-    // The kernel zeroes the pages as it populates them: `threads` share that work.
-    const size_t pieces = std::min<size_t>(std::max<uint32_t>(threads, 1), len / kHuge);
-    auto populate = [p, len, pieces](size_t k) {
-      char* from = static_cast<char*>(p) + len / kHuge * k / pieces * kHuge;
-      char* to = static_cast<char*>(p) + len / kHuge * (k + 1) / pieces * kHuge;
+    // One thread populates: two populating halves at once were measured to stall for tens
+    // of milliseconds on this project's VMs (the kernel's huge-page allocation contends).
 #if defined(MADV_POPULATE_WRITE)
-      if (madvise(from, size_t(to - from), MADV_POPULATE_WRITE) == 0) return;
+    if (madvise(p, len, MADV_POPULATE_WRITE) == 0) return p;
 #endif
-      // Kernels before 5.14: touch one byte per page (the mapping is zero already).
-      volatile char* c = from;
-      for (size_t i = 0; i < size_t(to - from); i += 4096) c[i] = 0;
-    };
-    std::vector<std::thread> helpers;
-    for (size_t k = 1; k < pieces; ++k) helpers.emplace_back(populate, k);
-    populate(0);
-    for (auto& h : helpers) h.join();
+    // Kernels before 5.14: touch one byte per page (the mapping is zero already).
+    volatile char* c = static_cast<char*>(p);
+    for (size_t i = 0; i < len; i += 4096) c[i] = 0;
     return p;
   }
 #endif

@@ -44,11 +44,13 @@ constexpr uint32_t block_bytes(Format f, uint32_t level) {
   return bits < 8 ? 1u : uint32_t(bits / 8);
 }
 
-// One alpha image: width x height floats, row-major, row 0 at v = 0 (v grows downwards, as
-// in glTF); texel (x, y) covers u in [x, x+1)/width, v in [y, y+1)/height.
+// One alpha image: width x height values, row-major, row 0 at v = 0 (v grows downwards, as
+// in glTF); texel (x, y) covers u in [x, x+1)/width, v in [y, y+1)/height. Either floats
+// (`alpha`) or UNORM8 bytes (`alpha_u8`, alpha = byte / 255 in float), not both.
 struct Image {
   uint32_t width = 0, height = 0;
   const float* alpha = nullptr;
+  const uint8_t* alpha_u8 = nullptr;
 };
 
 struct BakeOptions {

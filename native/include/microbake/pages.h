@@ -10,13 +10,11 @@
 #pragma once
 
 #include <cstddef>
-#include <cstdint>
 
 namespace microbake {
 
-// `bytes` zero-filled bytes (at least one), or nullptr when out of memory; up to `threads`
-// threads populate a large buffer.
-void* allocate_pages(size_t bytes, uint32_t threads = 1);
+// `bytes` zero-filled bytes (at least one), or nullptr when out of memory.
+void* allocate_pages(size_t bytes);
 
 // Releases what allocate_pages(bytes) returned; `bytes` must be the same value.
 void release_pages(void* p, size_t bytes);

@@ -98,11 +98,11 @@ def omm_bake(
     indices: npt.NDArray[np.uint32],
     uvs: npt.NDArray[np.float32],
     levels: npt.NDArray[np.uint8],
-    images: list[npt.NDArray[np.float32]],
+    images: list[npt.NDArray[np.float32] | npt.NDArray[np.uint8]],
     options: _OmmOptions,
 ) -> tuple[bytes, bytes, npt.NDArray[np.int32], tuple[int, int, int, int], int, int]: ...
 def omm_alpha_ranges(
-    uv: npt.NDArray[np.float64], images: list[npt.NDArray[np.float32]], options: _OmmOptions
+    uv: npt.NDArray[np.float64], images: list[npt.NDArray[np.float32] | npt.NDArray[np.uint8]], options: _OmmOptions
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def grid_bird_triangles_at(
     u: npt.NDArray[np.float32], v: npt.NDArray[np.float32], level: int

@@ -68,17 +68,15 @@ def block_bytes(block_format: int, level: int) -> int:
     return max(1, (1 << (2 * level)) * (1 if block_format == 1 else 2) // 8)
 
 
-def _images(alpha: npt.ArrayLike | Sequence[npt.ArrayLike]) -> list[npt.NDArray[np.float32]]:
-    """One alpha image (H, W) or a mip chain; uint8 becomes byte / 255."""
+def _images(alpha: npt.ArrayLike | Sequence[npt.ArrayLike]) -> list[npt.NDArray[Any]]:
+    """One alpha image (H, W) or a mip chain: uint8 (byte / 255, converted natively) or float32."""
     items = list(alpha) if isinstance(alpha, (list, tuple)) else [alpha]
     out = []
     for a in items:
         arr = np.asarray(a)
         if arr.ndim != 2 or arr.size == 0:
             raise OmmError(f"an alpha image is a non-empty (height, width) array, got shape {arr.shape}")
-        if arr.dtype == np.uint8:
-            arr = arr.astype(np.float32) / np.float32(255)
-        out.append(np.ascontiguousarray(arr, dtype=np.float32))
+        out.append(np.ascontiguousarray(arr, dtype=np.uint8 if arr.dtype == np.uint8 else np.float32))
     if not out:
         raise OmmError("at least one alpha image is needed")
     return out

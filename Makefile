@@ -11,15 +11,17 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 WERROR := $(if $(CI),ON,OFF)
 
 BUILD_PACKAGES := cmake g++ make ninja-build
-TEST_PACKAGES := clang-14 libclang-rt-14-dev
+TEST_PACKAGES := clang-14 libclang-rt-14-dev redis-server curl
 
 .PHONY: run test lint lint-types format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps
 
+# The service in its embedded default: API + supervised worker, SQLite, blobs and a
+# filesystem broker under ./microbake-data. HOST / PORT / DATA_DIR override.
+HOST ?= 127.0.0.1
+PORT ?= 8000
+DATA_DIR ?= ./microbake-data
 run: python-deps
-	@if [ -d $(SHARED)/vectors/bary/valid ]; then \
-	  $(BIN)/microbake bary info $(SHARED)/vectors/bary/valid/disp_dispc1_bird_lvl3_2tri.bary && \
-	  $(BIN)/microbake bary validate --strict $(SHARED)/vectors/bary/valid/*.bary; \
-	else echo "make run: $(SHARED)/vectors is missing; try: $(BIN)/microbake --help"; fi
+	$(BIN)/microbake serve --host $(HOST) --port $(PORT) --data-dir $(DATA_DIR)
 
 test: python-deps system-test-deps lint
 	MICROBAKE_WERROR=$(WERROR) $(BIN)/python -m pytest

@@ -1,6 +1,10 @@
-"""The baking service (FastAPI): routes, content-addressed store, metadata DB, dashboard.
+"""The baking service (FastAPI): routes, content-addressed store, metadata DB.
 
-Arrives with issue 5; this package only reserves the import name ``microbake.service``.
+- :mod:`microbake.service.app`: ``create_app(settings)``.
+- :mod:`microbake.service.config`: settings from the environment / a TOML file.
+- :mod:`microbake.service.db`: SQLAlchemy models, Alembic migrations.
+- :mod:`microbake.service.store`: content-addressed blobs (filesystem, S3).
+- :mod:`microbake.service.gc`: garbage collection of unreferenced blobs.
 """
 
-__all__: list[str] = []
+__all__ = ["app", "config", "db", "gc", "store"]

@@ -11,6 +11,7 @@ import typer
 from microbake.api.cli._bary import bary_app
 from microbake.api.cli._dmm import dmm_app
 from microbake.api.cli._omm import omm_app
+from microbake.api.cli._serve import serve_app
 
 __all__ = ["app", "main"]
 
@@ -24,6 +25,7 @@ app = typer.Typer(
 app.add_typer(bary_app, name="bary")
 app.add_typer(dmm_app, name="dmm")
 app.add_typer(omm_app, name="omm")
+app.registered_commands += serve_app.registered_commands
 
 
 def main() -> None:

@@ -1,0 +1,150 @@
+"""``microbake serve`` (API + supervised worker, embedded default) and ``microbake worker``."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from microbake.api.cli._common import fail
+
+serve_app = typer.Typer()
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _die_with_parent() -> None:
+    """Linux: the worker gets SIGTERM when the serving process dies, however it dies."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+class Supervisor:
+    """Keeps one worker process running (restarted when it exits) until stopped."""
+
+    def __init__(self, cmd: list[str], env: dict[str, str]) -> None:
+        self.cmd, self.env = cmd, env
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.stopping = threading.Event()
+        self.thread = threading.Thread(target=self._loop, name="worker-supervisor", daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def _loop(self) -> None:
+        delay = 0.5
+        while not self.stopping.is_set():
+            started = time.monotonic()
+            self.proc = subprocess.Popen(self.cmd, env=self.env, preexec_fn=_die_with_parent)
+            code = self.proc.wait()
+            if self.stopping.is_set():
+                return
+            typer.echo(f"microbake: worker exited ({code}); restarting", err=True)
+            delay = 0.5 if time.monotonic() - started > 30 else min(10.0, delay * 2)
+            self.stopping.wait(delay)
+
+    def stop(self) -> None:
+        self.stopping.set()
+        p = self.proc
+        if p and p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@serve_app.command("serve")
+def serve_cmd(
+    host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="Port (0: any free one).")] = 8000,
+    data_dir: Annotated[Path | None, typer.Option("--data-dir", help="Database, blobs, broker [./microbake-data].")] = (
+        None
+    ),
+    no_worker: Annotated[bool, typer.Option("--no-worker", help="API only, even with the embedded broker.")] = False,
+) -> None:
+    """Run the API; with the embedded broker (no MICROBAKE_BROKER_URL) also a supervised worker."""
+    import uvicorn
+
+    from microbake.service.app import create_app
+    from microbake.service.config import load_settings
+
+    try:
+        settings = load_settings({"data_dir": str(data_dir) if data_dir else None})
+    except (ValueError, OSError) as e:
+        fail(f"configuration: {e}", code=2)
+    open_access = not settings.tokens
+    if open_access and not _loopback(host):
+        fail(f"no tokens configured: set MICROBAKE_TOKENS=read:TOKEN,write:TOKEN to serve on {host}", code=2)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        app = create_app(settings, open_access=open_access)
+    except Exception as e:  # noqa: BLE001 - a one-line reason instead of a traceback
+        fail(f"cannot start: {type(e).__name__}: {e}", code=1)
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as e:
+        fail(f"cannot listen on {host}:{port}: {e.strerror}", code=2)
+    port = sock.getsockname()[1]
+    sup = None
+    if settings.embedded_broker and not no_worker:
+        env = dict(os.environ, MICROBAKE_DATA_DIR=str(settings.data_dir))
+        sup = Supervisor([sys.executable, "-m", "microbake.api.cli", "worker"], env)
+        sup.start()
+    url = f"http://{host if ':' not in host else f'[{host}]'}:{port}"
+    typer.echo(f"Microbake {'(embedded worker) ' if sup else ''}serving on {url}  (data: {settings.data_dir})")
+    if open_access:
+        typer.echo("warning: no tokens configured; the API is open to anyone who can reach this loopback address",
+                   err=True)  # fmt: skip
+    config = uvicorn.Config(app, log_level="warning", access_log=False)
+    server = uvicorn.Server(config)
+    try:
+        server.run(sockets=[sock])
+    finally:
+        if sup:
+            sup.stop()
+
+
+@serve_app.command("worker")
+def worker_cmd(
+    concurrency: Annotated[int | None, typer.Option("--concurrency", help="Processes [MICROBAKE_WORKER_CONCURRENCY].")] = (
+        None
+    ),
+    pool: Annotated[str, typer.Option("--pool", help="prefork or solo.")] = "prefork",
+) -> None:
+    """Run a Celery worker for the configured broker (MICROBAKE_BROKER_URL)."""
+    from microbake.service.config import load_settings
+    from microbake.worker.celery_app import make_celery
+
+    try:
+        settings = load_settings()
+    except (ValueError, OSError) as e:
+        fail(f"configuration: {e}", code=2)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    import warnings
+
+    warnings.filterwarnings("ignore", message=".*superuser privileges.*")
+    app = make_celery(settings)
+    n = concurrency or settings.worker_concurrency
+    app.worker_main(["--quiet", "worker", "-Q", "microbake", f"--concurrency={n}", f"--pool={pool}", "--loglevel=WARNING",
+                     f"--hostname=microbake-{os.getpid()}@%h", "--without-gossip", "--without-mingle"])  # fmt: skip

@@ -1,0 +1,51 @@
+"""GET /v1/artifacts/{sha256} and its validation and stats."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import StreamingResponse
+
+from microbake.service.auth import require
+from microbake.service.db import Artifact
+from microbake.service.problems import ApiError
+
+router = APIRouter(prefix="/v1/artifacts", tags=["artifacts"], dependencies=[Depends(require("read"))])
+_SHA = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _lookup(request: Request, sha256: str) -> Artifact:
+    if not _SHA.match(sha256):
+        raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
+    with request.app.state.db.session() as s:
+        row = s.get(Artifact, sha256)
+    if row is None:
+        raise ApiError(404, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
+    return row
+
+
+@router.get("/{sha256}", operation_id="download_artifact", response_class=StreamingResponse,
+            responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}})  # fmt: skip
+def download_artifact(request: Request, sha256: str) -> StreamingResponse:
+    row = _lookup(request, sha256)
+    return StreamingResponse(request.app.state.store.open_chunks(sha256), media_type=row.media_type,
+                             headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"',
+                                      "Content-Disposition": f'attachment; filename="{row.name}"'})  # fmt: skip
+
+
+@router.get("/{sha256}/validation", operation_id="get_artifact_validation", responses={404: {"description": "Unknown"}})
+def artifact_validation(request: Request, sha256: str) -> dict[str, Any]:
+    row = _lookup(request, sha256)
+    if row.validation is None:
+        raise ApiError(404, f"artifact {sha256} ({row.name}) has no validation report")
+    return {"sha256": sha256, "name": row.name, **row.validation}
+
+
+@router.get("/{sha256}/stats", operation_id="get_artifact_stats", responses={404: {"description": "Unknown"}})
+def artifact_stats(request: Request, sha256: str) -> dict[str, Any]:
+    row = _lookup(request, sha256)
+    if row.stats is None:
+        raise ApiError(404, f"artifact {sha256} ({row.name}) has no stats")
+    return {"sha256": sha256, "name": row.name, **row.stats}

@@ -1,0 +1,181 @@
+"""POST/GET /v1/jobs, GET /v1/jobs/{id}, cancel and retry."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import uuid
+from datetime import UTC, datetime
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Header, Query, Request, Response
+from pydantic import ValidationError
+from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
+
+from microbake.api.models import Job, JobCreate, JobList, JobStatus, normalise_params
+from microbake.service.auth import require
+from microbake.service.db import Asset, utcnow
+from microbake.service.db import Job as JobRow
+from microbake.service.problems import ApiError
+from microbake.worker.pipeline import BAKER_VERSION
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+_ROLES = {"omm": {"mesh", "texture", "files"}, "dmm-compress": {"bary", "mesh"}, "validate": {"bary", "mesh"}}
+
+
+def _aware(t: datetime | None) -> datetime | None:
+    return t.replace(tzinfo=UTC) if t is not None and t.tzinfo is None else t
+
+
+def to_model(row: JobRow, cached: bool = False) -> Job:
+    return Job(id=row.id, kind=row.kind, status=row.status, cached=cached, progress=row.progress,  # type: ignore[arg-type]
+               stage=row.stage, inputs=row.inputs, params=row.params, attempts=row.attempts, worker=row.worker,
+               created_at=_aware(row.created_at), started_at=_aware(row.started_at),
+               finished_at=_aware(row.finished_at),
+               manifest=row.manifest or [], stats=row.stats, validation=row.validation,
+               error=row.error)  # fmt: skip
+
+
+def _cache_key(kind: str, inputs: dict[str, Any], params: dict[str, Any]) -> str:
+    blob = json.dumps({"kind": kind, "inputs": inputs, "params": params, "version": BAKER_VERSION}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+@router.post("", operation_id="create_job", status_code=202, response_model=Job,
+             responses={200: {"model": Job, "description": "A cached result or the job of a repeated Idempotency-Key"},
+                        404: {"description": "An input asset does not exist"}},
+             dependencies=[Depends(require("write"))])  # fmt: skip
+def create_job(
+    request: Request,
+    response: Response,
+    body: JobCreate,
+    idempotency_key: Annotated[str | None, Header(max_length=256)] = None,
+) -> Job:
+    """Queues a bake. An identical finished request (inputs, normalised params, baker
+    version) answers at once with that job (``cached: true``); a repeated Idempotency-Key
+    answers with the first job."""
+    db = request.app.state.db
+    if idempotency_key:
+        with db.session() as s:
+            row = s.scalars(select(JobRow).where(JobRow.idempotency_key == idempotency_key)).first()
+            if row is not None:
+                response.status_code = 200
+                return to_model(row)
+    unknown = set(body.inputs) - _ROLES[body.kind]
+    if unknown:
+        raise ApiError(422, f"{body.kind} jobs take inputs {sorted(_ROLES[body.kind])}, not {sorted(unknown)}")
+    try:
+        params = normalise_params(body.kind, body.params)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"]) or "params"
+        raise ApiError(422, f"params.{where}: {err['msg']}", title="Invalid params",
+                       errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"]} for x in e.errors()]) from None  # fmt: skip
+    inputs = body.model_dump()["inputs"]
+    shas = [v for v in inputs.values() if isinstance(v, str)]
+    shas += [v for d in inputs.values() if isinstance(d, dict) for v in d.values()]
+    with db.session() as s:
+        missing = [sha for sha in shas if s.get(Asset, sha) is None]
+    if missing:
+        raise ApiError(404, f"input asset {missing[0]} does not exist; upload it with POST /v1/assets first")
+    key = _cache_key(body.kind, inputs, params)
+    with db.session() as s:
+        done = s.scalars(select(JobRow).where(JobRow.cache_key == key, JobRow.status == "succeeded")
+                         .order_by(JobRow.finished_at)).first()  # fmt: skip
+        if done is not None:
+            response.status_code = 200
+            return to_model(done, cached=True)
+    row = JobRow(id=str(uuid.uuid4()), kind=body.kind, status="queued", inputs=inputs, params=params, cache_key=key,
+                 idempotency_key=idempotency_key, progress=0.0, stage="queued", attempts=0, created_at=utcnow(),
+                 heartbeat_at=None)  # fmt: skip
+    try:
+        with db.session() as s:
+            s.add(row)
+    except IntegrityError:  # the same Idempotency-Key raced in: answer with the winner
+        with db.session() as s:
+            first = s.scalars(select(JobRow).where(JobRow.idempotency_key == idempotency_key)).one()
+        response.status_code = 200
+        return to_model(first)
+    request.app.state.enqueue(row.id)
+    response.headers["Location"] = f"/v1/jobs/{row.id}"
+    return to_model(row)
+
+
+def _get(request: Request, job_id: str) -> JobRow:
+    with request.app.state.db.session() as s:
+        row = s.get(JobRow, job_id)
+    if row is None:
+        raise ApiError(404, f"no job {job_id}")
+    return row
+
+
+@router.get("/{job_id}", operation_id="get_job", response_model=Job, dependencies=[Depends(require("read"))],
+            responses={404: {"description": "Unknown job"}})  # fmt: skip
+def get_job(request: Request, job_id: str) -> Job:
+    return to_model(_get(request, job_id))
+
+
+@router.get("", operation_id="list_jobs", response_model=JobList, dependencies=[Depends(require("read"))])
+def list_jobs(
+    request: Request,
+    status: Annotated[JobStatus | None, Query()] = None,
+    kind: Annotated[str | None, Query(pattern="^(omm|dmm-compress|validate)$")] = None,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    cursor: Annotated[str | None, Query(description="next_cursor of the previous page")] = None,
+) -> JobList:
+    """Newest first."""
+    with request.app.state.db.session() as s:
+        q = select(JobRow)
+        count = select(func.count()).select_from(JobRow)
+        if status:
+            q, count = q.where(JobRow.status == status), count.where(JobRow.status == status)
+        if kind:
+            q, count = q.where(JobRow.kind == kind), count.where(JobRow.kind == kind)
+        if cursor:
+            try:
+                created, jid = base64.urlsafe_b64decode(cursor.encode()).decode().split("|", 1)
+                at = datetime.fromisoformat(created)
+            except (ValueError, UnicodeDecodeError):
+                raise ApiError(422, "cursor is not a next_cursor this API returned") from None
+            q = q.where((JobRow.created_at < at) | ((JobRow.created_at == at) & (JobRow.id < jid)))
+        rows = s.scalars(q.order_by(JobRow.created_at.desc(), JobRow.id.desc()).limit(limit + 1)).all()
+        total = s.scalar(count) or 0
+    nxt = None
+    if len(rows) > limit:
+        last = rows[limit - 1]
+        nxt = base64.urlsafe_b64encode(f"{last.created_at.isoformat()}|{last.id}".encode()).decode()
+        rows = rows[:limit]
+    return JobList(items=[to_model(r) for r in rows], next_cursor=nxt, total=total)
+
+
+@router.post("/{job_id}/cancel", operation_id="cancel_job", response_model=Job, dependencies=[Depends(require("write"))],
+             responses={404: {"description": "Unknown job"}, 409: {"description": "Already finished"}})  # fmt: skip
+def cancel_job(request: Request, job_id: str) -> Job:
+    with request.app.state.db.session() as s:
+        row = s.get(JobRow, job_id)
+        if row is None:
+            raise ApiError(404, f"no job {job_id}")
+        if row.status in ("succeeded", "failed"):
+            raise ApiError(409, f"job {job_id} already {row.status}; nothing to cancel")
+        if row.status != "canceled":
+            row.status, row.stage, row.finished_at = "canceled", "canceled", utcnow()
+    return to_model(_get(request, job_id))
+
+
+@router.post("/{job_id}/retry", operation_id="retry_job", status_code=202, response_model=Job,
+             dependencies=[Depends(require("write"))],
+             responses={404: {"description": "Unknown job"}, 409: {"description": "Not failed"}})  # fmt: skip
+def retry_job(request: Request, job_id: str) -> Job:
+    with request.app.state.db.session() as s:
+        row = s.get(JobRow, job_id)
+        if row is None:
+            raise ApiError(404, f"no job {job_id}")
+        if row.status not in ("failed", "canceled"):
+            raise ApiError(409, f"job {job_id} is {row.status}; only failed or canceled jobs are retried")
+        row.status, row.stage, row.progress, row.error = "queued", "queued for retry", 0.0, None
+        row.finished_at, row.worker, row.attempts = None, None, 0
+    request.app.state.enqueue(job_id)
+    return to_model(_get(request, job_id))

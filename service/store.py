@@ -1,0 +1,235 @@
+"""Content-addressed blobs: SHA-256 names, atomic writes, verified reads.
+
+Filesystem backend (default): ``<data>/blobs/ab/cdef...``, written to a temporary file in
+the same folder, fsynced and renamed. S3 backend (boto3, any S3-compatible endpoint):
+objects ``<prefix><sha256>``. Both hash while they write (``put_stream``), so a client's
+upload is never held whole in memory, and both check the hash when reading.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import time
+from collections.abc import AsyncIterator, Iterator
+from pathlib import Path
+from typing import IO, Any, Protocol
+
+__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "make_store"]
+
+CHUNK = 1 << 20
+
+
+class IntegrityError(RuntimeError):
+    """A stored blob no longer matches its name."""
+
+
+class TooLarge(ValueError):
+    def __init__(self, limit: int) -> None:
+        super().__init__(f"upload exceeds the limit of {limit} bytes")
+        self.limit = limit
+
+
+class BlobStore(Protocol):
+    def exists(self, sha256: str) -> bool: ...
+    def put_file(self, path: Path, sha256: str) -> None: ...
+    def put_bytes(self, data: bytes) -> str: ...
+    def open_chunks(self, sha256: str) -> Iterator[bytes]: ...
+    def get_bytes(self, sha256: str) -> bytes: ...
+    def size(self, sha256: str) -> int: ...
+    def delete(self, sha256: str) -> None: ...
+    def list(self) -> Iterator[tuple[str, float]]: ...
+    def ping(self) -> None: ...
+
+
+async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple[Path, str, int]:
+    """Streams an upload into a temporary file while hashing it: (path, sha256, size)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    h = hashlib.sha256()
+    size = 0
+    fd, name = tempfile.mkstemp(prefix="upload-", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            async for chunk in chunks:
+                size += len(chunk)
+                if size > limit:
+                    raise TooLarge(limit)
+                h.update(chunk)
+                f.write(chunk)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
+    return Path(name), h.hexdigest(), size
+
+
+def _check(sha256: str) -> None:
+    if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
+        raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
+
+
+class FileStore:
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.tmp = root / ".tmp"
+        self.tmp.mkdir(parents=True, exist_ok=True)
+
+    def path(self, sha256: str) -> Path:
+        _check(sha256)
+        return self.root / sha256[:2] / sha256[2:]
+
+    def exists(self, sha256: str) -> bool:
+        return self.path(sha256).is_file()
+
+    def put_file(self, path: Path, sha256: str) -> None:
+        """Moves an already-hashed, fsynced temporary file into place (atomic rename)."""
+        dst = self.path(sha256)
+        if dst.is_file():
+            path.unlink(missing_ok=True)
+            return
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(path, dst)
+        _fsync_dir(dst.parent)
+
+    def put_bytes(self, data: bytes) -> str:
+        sha = hashlib.sha256(data).hexdigest()
+        if self.exists(sha):
+            return sha
+        fd, name = tempfile.mkstemp(prefix="blob-", dir=self.tmp)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        self.put_file(Path(name), sha)
+        return sha
+
+    def open_chunks(self, sha256: str) -> Iterator[bytes]:
+        """The bytes in chunks; the hash is checked as they go (IntegrityError at the end)."""
+        h = hashlib.sha256()
+        with open(self.path(sha256), "rb") as f:
+            while chunk := f.read(CHUNK):
+                h.update(chunk)
+                yield chunk
+        if h.hexdigest() != sha256:
+            raise IntegrityError(f"blob {sha256} is corrupt")
+
+    def get_bytes(self, sha256: str) -> bytes:
+        data = self.path(sha256).read_bytes()
+        if hashlib.sha256(data).hexdigest() != sha256:
+            raise IntegrityError(f"blob {sha256} is corrupt")
+        return data
+
+    def size(self, sha256: str) -> int:
+        return self.path(sha256).stat().st_size
+
+    def delete(self, sha256: str) -> None:
+        self.path(sha256).unlink(missing_ok=True)
+
+    def list(self) -> Iterator[tuple[str, float]]:
+        for d in self.root.iterdir():
+            if len(d.name) != 2 or not d.is_dir():
+                continue
+            for f in d.iterdir():
+                yield d.name + f.name, f.stat().st_mtime
+
+    def ping(self) -> None:
+        probe = self.tmp / f"probe-{os.getpid()}"
+        probe.write_bytes(b"ok")
+        probe.unlink()
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class S3Store:
+    """Any S3-compatible service; uploads go through a local temporary file (hashed first)."""
+
+    def __init__(self, bucket: str, *, endpoint_url: str | None, prefix: str, tmp: Path, client: Any = None) -> None:
+        import boto3
+
+        self.bucket, self.prefix, self.tmp = bucket, prefix, tmp
+        self.tmp.mkdir(parents=True, exist_ok=True)
+        self.s3 = client or boto3.client("s3", endpoint_url=endpoint_url)
+
+    def key(self, sha256: str) -> str:
+        _check(sha256)
+        return f"{self.prefix}{sha256}"
+
+    def exists(self, sha256: str) -> bool:
+        from botocore.exceptions import ClientError
+
+        try:
+            self.s3.head_object(Bucket=self.bucket, Key=self.key(sha256))
+            return True
+        except ClientError as e:
+            if e.response.get("Error", {}).get("Code") in ("404", "NoSuchKey", "NotFound"):
+                return False
+            raise
+
+    def put_file(self, path: Path, sha256: str) -> None:
+        try:
+            if not self.exists(sha256):
+                with open(path, "rb") as f:
+                    self.s3.upload_fileobj(f, self.bucket, self.key(sha256))
+        finally:
+            path.unlink(missing_ok=True)
+
+    def put_bytes(self, data: bytes) -> str:
+        sha = hashlib.sha256(data).hexdigest()
+        if not self.exists(sha):
+            self.s3.put_object(Bucket=self.bucket, Key=self.key(sha), Body=data)
+        return sha
+
+    def open_chunks(self, sha256: str) -> Iterator[bytes]:
+        body = self.s3.get_object(Bucket=self.bucket, Key=self.key(sha256))["Body"]
+        h = hashlib.sha256()
+        for chunk in body.iter_chunks(CHUNK):
+            h.update(chunk)
+            yield chunk
+        if h.hexdigest() != sha256:
+            raise IntegrityError(f"blob {sha256} is corrupt")
+
+    def get_bytes(self, sha256: str) -> bytes:
+        return b"".join(self.open_chunks(sha256))
+
+    def size(self, sha256: str) -> int:
+        return int(self.s3.head_object(Bucket=self.bucket, Key=self.key(sha256))["ContentLength"])
+
+    def delete(self, sha256: str) -> None:
+        self.s3.delete_object(Bucket=self.bucket, Key=self.key(sha256))
+
+    def list(self) -> Iterator[tuple[str, float]]:
+        for page in self.s3.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=self.prefix):
+            for obj in page.get("Contents", []):
+                yield obj["Key"][len(self.prefix) :], obj["LastModified"].timestamp()
+
+    def ping(self) -> None:
+        self.s3.head_bucket(Bucket=self.bucket)
+
+
+def make_store(settings: Any) -> BlobStore:
+    if settings.store == "s3":
+        return S3Store(settings.s3_bucket, endpoint_url=settings.s3_endpoint_url, prefix=settings.s3_prefix,
+                       tmp=settings.data_dir / "tmp")  # fmt: skip
+    if settings.store != "fs":
+        raise ValueError(f"MICROBAKE_STORE is fs or s3, not {settings.store!r}")
+    return FileStore(settings.data_dir / "blobs")
+
+
+def copy_to(store: BlobStore, sha256: str, dst: IO[bytes]) -> None:
+    for chunk in store.open_chunks(sha256):
+        dst.write(chunk)
+
+
+def age(mtime: float) -> float:
+    return time.time() - mtime

@@ -1,0 +1,154 @@
+"""Real processes: `microbake serve` (uvicorn), `microbake worker` (Celery), redis-server."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED = ROOT.parent / "shared"
+GVF_DIR = SHARED / "assets" / "omm" / "GlassVaseFlowers" / "glTF"
+BIN = Path(sys.executable).parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_http(url: str, timeout: float = 30.0, proc: subprocess.Popen[bytes] | None = None) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"process exited with {proc.returncode} before {url} answered")
+        try:
+            if httpx.get(url, timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    raise TimeoutError(f"{url} did not answer within {timeout} s")
+
+
+class Proc:
+    def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
+        self.log = log
+        self.f = open(log, "wb")  # noqa: SIM115 - closed in stop()
+        self.p = subprocess.Popen(args, env=env, stdout=self.f, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def stop(self, sig: int = signal.SIGTERM) -> None:
+        if self.p.poll() is None:
+            os.killpg(self.p.pid, sig)
+            try:
+                self.p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.p.pid, signal.SIGKILL)
+                self.p.wait()
+        self.f.close()
+
+    def output(self) -> str:
+        self.f.flush()
+        return self.log.read_text(errors="replace")
+
+
+class Service:
+    """One `microbake serve` (and, for a Redis broker, `microbake worker` processes)."""
+
+    def __init__(self, tmp: Path, env: dict[str, str] | None = None, workers: int = 0) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.data = tmp / "data"
+        self.env = dict(os.environ)
+        self.env.update({"MICROBAKE_DATA_DIR": str(self.data), "MICROBAKE_STALE_AFTER": "4",
+                         "MICROBAKE_REAPER_INTERVAL": "1", "MICROBAKE_HEARTBEAT_SECONDS": "0.5"})  # fmt: skip
+        self.env.update(env or {})
+        self.api = Proc([str(BIN / "microbake"), "serve", "--port", str(self.port)], self.env, tmp / "serve.log")
+        self.workers = [
+            Proc([str(BIN / "microbake"), "worker"], self.env, tmp / f"worker{i}.log") for i in range(workers)
+        ]
+        try:
+            wait_http(f"{self.url}/readyz", proc=self.api.p)
+        except Exception:
+            self.stop()
+            raise RuntimeError(self.api.output()) from None
+
+    def client(self, token: str | None = None) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=60)
+
+    def stop(self) -> None:
+        for w in self.workers:
+            w.stop()
+        self.api.stop()
+
+
+@pytest.fixture(scope="session")
+def redis_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """A redis-server of our own on a free port (never the machine's shared one)."""
+    exe = shutil.which("redis-server")
+    assert exe, "redis-server is missing: `make test` installs it (apt-get install redis-server)"
+    port = free_port()
+    d = tmp_path_factory.mktemp("redis")
+    p = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
+                          "--dir", str(d)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    import redis
+
+    r = redis.Redis(port=port)
+    for _ in range(100):
+        try:
+            r.ping()
+            break
+        except redis.ConnectionError:
+            time.sleep(0.05)
+    yield f"redis://127.0.0.1:{port}/0"
+    p.terminate()
+    p.wait(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def gvf_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    z = tmp_path_factory.mktemp("assets") / "GlassVaseFlowers.zip"
+    subprocess.run([sys.executable, "-m", "zipfile", "-c", str(z), str(GVF_DIR) + "/"], check=True)
+    return z
+
+
+@pytest.fixture(scope="session")
+def slow_obj(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """An OBJ quad over a 4096^2 noise texture: a level-12 bake takes seconds (the contour is everywhere)."""
+    from microbake import images
+
+    d = tmp_path_factory.mktemp("slow")
+    (d / "quad.obj").write_text("vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nv 0 0 0\nf 1/1 1/2 1/3\nf 1/1 1/3 1/4\n")
+    rng = np.random.default_rng(5)
+    a = (rng.random((4096, 4096)) * 255).astype(np.uint8)
+    images.save_png(d / "noise.png", np.dstack([np.zeros((4096, 4096, 3), np.uint8), a]))
+    return d / "quad.obj", d / "noise.png"
+
+
+def wait_job(c: httpx.Client, job_id: str, timeout: float = 120) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        j = c.get(f"/v1/jobs/{job_id}").json()
+        if j["status"] in ("succeeded", "failed", "canceled"):
+            return j
+        time.sleep(0.1)
+    raise TimeoutError(f"job {job_id} still {j['status']} after {timeout} s")
+
+
+def upload(c: httpx.Client, path: Path) -> dict:
+    with open(path, "rb") as f:
+        r = c.post("/v1/assets", files={"file": (path.name, f)})
+    assert r.status_code in (200, 201), r.text
+    return r.json()

@@ -1,0 +1,244 @@
+"""The embedded default end to end: `microbake serve` (uvicorn + supervised Celery worker on
+the filesystem broker), httpx against it, the README walkthrough verbatim."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from microbake import bary
+
+from .conftest import ROOT, SHARED, Service, upload, wait_job
+
+PROBLEM = "application/problem+json"
+
+
+@pytest.fixture(scope="module")
+def svc(tmp_path_factory: pytest.TempPathFactory):
+    s = Service(tmp_path_factory.mktemp("embedded"))
+    yield s
+    s.stop()
+
+
+def walkthrough() -> str:
+    text = (ROOT / "README.md").read_text()
+    m = re.search(r"<!-- walkthrough -->\n```sh\n(.*?)```", text, re.S)
+    assert m, "the README has no walkthrough block"
+    return m.group(1)
+
+
+def run_walkthrough(url: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, MB=url, SHARED=str(SHARED))
+    return subprocess.run(["bash", "-c", walkthrough()], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def check_walkthrough_outputs(r: subprocess.CompletedProcess[str], cwd: Path) -> None:
+    assert r.returncode == 0, r.stdout + r.stderr
+    names = {p.name for p in cwd.iterdir()}
+    assert {"GlassVaseFlowers.omm.glb", "GlassVaseFlowers.bary", "preview.png", "stats.json"} <= names
+    assert bary.validate((cwd / "GlassVaseFlowers.bary").read_bytes()) == []
+    validation, stats = [json.loads(line) for line in r.stdout.strip().splitlines()[-2:]]
+    assert validation["valid"] and validation["strict_valid"] and validation["problems"] == []
+    assert stats["primitives"][0]["material"] == "Flowers" and stats["omm_count"] > 0
+
+
+def test_readme_walkthrough_verbatim(svc: Service, tmp_path: Path) -> None:
+    r = run_walkthrough(svc.url, tmp_path)
+    check_walkthrough_outputs(r, tmp_path)
+
+
+def test_assets_are_content_addressed(svc: Service, tmp_path: Path) -> None:
+    data = (SHARED / "vectors" / "bary" / "valid").glob("*.bary").__next__().read_bytes()
+    with svc.client() as c:
+        r1 = c.post("/v1/assets", params={"filename": "a.bary"}, content=data,
+                    headers={"content-type": "application/octet-stream"})  # fmt: skip
+        assert r1.status_code == 201 and r1.json()["media_type"] == "model/vnd.bary"
+        assert r1.json()["size"] == len(data) and r1.headers["location"].endswith(r1.json()["sha256"])
+        r2 = c.post("/v1/assets", files={"file": ("other-name.bary", data)})
+        assert r2.status_code == 200 and r2.json() == r1.json()
+        sha = r1.json()["sha256"]
+        got = c.get(f"/v1/assets/{sha}")
+        assert got.status_code == 200 and got.content == data and got.headers["etag"] == f'"{sha}"'
+        head = c.head(f"/v1/assets/{sha}")
+        assert head.status_code == 200 and head.headers["content-length"] == str(len(data))
+        for bad, code in (("0" * 64, 404), ("xyz", 422)):
+            r = c.get(f"/v1/assets/{bad}")
+            assert r.status_code == code and r.headers["content-type"] == PROBLEM
+            assert r.json()["status"] == code and r.json()["detail"]
+
+
+def test_jobs_lifecycle_cache_idempotency_list(svc: Service, tmp_path: Path) -> None:
+    bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+    with svc.client() as c:
+        sha = upload(c, bary_file)["sha256"]
+        body = {"kind": "validate", "inputs": {"bary": sha}, "params": {"strict": True}}
+        r = c.post("/v1/jobs", json=body, headers={"Idempotency-Key": "k-1"})
+        assert r.status_code == 202, r.text
+        job = r.json()
+        assert job["status"] in ("queued", "running", "succeeded") and job["params"] == {"strict": True}
+        again = c.post("/v1/jobs", json={**body, "params": {}}, headers={"Idempotency-Key": "k-1"})
+        assert again.status_code == 200 and again.json()["id"] == job["id"]
+        done = wait_job(c, job["id"])
+        assert done["status"] == "succeeded" and done["validation"]["passed"] is True
+        assert done["progress"] == 1.0 and done["finished_at"] and done["started_at"]
+        assert done["manifest"][0]["name"] == "validation.json"
+        # an identical request (defaults spelled out or not) is answered from the finished job
+        t0 = time.perf_counter()
+        cached = c.post("/v1/jobs", json={**body, "params": {}})
+        elapsed = time.perf_counter() - t0
+        assert cached.status_code == 200 and cached.json()["cached"] is True and cached.json()["id"] == job["id"]
+        assert elapsed < 0.1, elapsed
+        listing = c.get("/v1/jobs", params={"status": "succeeded", "kind": "validate", "limit": 1}).json()
+        assert listing["total"] >= 1 and len(listing["items"]) == 1
+        art = done["manifest"][0]["sha256"]
+        assert json.loads(c.get(f"/v1/artifacts/{art}").content)["passed"] is True
+        # cancel a finished job: 409; retry a succeeded one: 409
+        assert c.post(f"/v1/jobs/{job['id']}/cancel").status_code == 409
+        assert c.post(f"/v1/jobs/{job['id']}/retry").status_code == 409
+
+
+def test_failing_job_has_a_problem_and_can_be_retried(svc: Service) -> None:
+    bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+    with svc.client() as c:
+        sha = upload(c, bary_file)["sha256"]
+        r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": sha}, "params": {"level": 3}})
+        assert r.status_code == 202
+        failed = wait_job(c, r.json()["id"])
+        assert failed["status"] == "failed"
+        assert failed["error"]["status"] == 422 and ".glb, .gltf, .zip" in failed["error"]["detail"]
+        retried = c.post(f"/v1/jobs/{failed['id']}/retry")
+        assert retried.status_code == 202 and retried.json()["status"] == "queued"
+        assert wait_job(c, failed["id"])["status"] == "failed"
+
+
+def test_dmm_compress_job(svc: Service, tmp_path: Path) -> None:
+    from tests.dmm_fixtures import displacement_bary
+
+    data, _ = displacement_bary(w=4, h=4, level=4, kind="detail")
+    (tmp_path / "d.bary").write_bytes(data)
+    with svc.client() as c:
+        sha = upload(c, tmp_path / "d.bary")["sha256"]
+        r = c.post("/v1/jobs", json={"kind": "dmm-compress", "inputs": {"bary": sha}, "params": {"psnr": 45}})
+        done = wait_job(c, r.json()["id"])
+        assert done["status"] == "succeeded", done
+        out = next(m for m in done["manifest"] if m["name"].endswith(".dispc1.bary"))
+        blob = c.get(f"/v1/artifacts/{out['sha256']}").content
+        assert bary.validate(blob) == [] and done["stats"]["psnr"] >= 45
+        v = c.get(f"/v1/artifacts/{out['sha256']}/validation").json()
+        assert v["valid"] and v["name"].endswith(".dispc1.bary")
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "needle"),
+    [
+        ({"kind": "bake", "inputs": {}}, 422, "kind"),
+        ({"kind": "omm", "inputs": {"mesh": "0" * 64}}, 404, "does not exist"),
+        ({"kind": "omm", "inputs": {"mesh": "nothex"}}, 422, "inputs.mesh"),
+        ({"kind": "omm", "inputs": {"bary": "a" * 64}}, 422, "take inputs"),
+        ({"kind": "validate", "inputs": {"bary": "a" * 64}, "params": {"strict": "maybe"}}, 422, "params.strict"),
+        ({"kind": "omm", "inputs": {"mesh": "a" * 64}, "params": {"level": 13}}, 422, "params.level"),
+        ({"kind": "omm", "inputs": {"mesh": "a" * 64}, "params": {"levle": 3}}, 422, "params.levle"),
+    ],
+)
+def test_bad_requests_are_problem_json(svc: Service, body: dict, status: int, needle: str) -> None:
+    with svc.client() as c:
+        r = c.post("/v1/jobs", json=body)
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"] == PROBLEM
+    p = r.json()
+    assert p["status"] == status and p["title"] and needle in p["detail"], p
+
+
+def test_health_ready_metrics_openapi(svc: Service) -> None:
+    with svc.client() as c:
+        assert c.get("/healthz").json() == {"status": "ok"}
+        ready = c.get("/readyz").json()
+        assert ready["checks"] == {"database": "ok", "store": "ok", "broker": "ok"}
+        m = c.get("/metrics").text
+        assert 'microbake_jobs{state="succeeded"}' in m and "microbake_queue_depth" in m
+        assert "microbake_job_duration_seconds_bucket" in m
+        spec = c.get("/openapi.json").json()
+        assert spec["openapi"].startswith("3.1")
+        ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
+        assert {"upload_asset", "create_job", "get_job", "list_jobs", "cancel_job", "retry_job",
+                "download_artifact", "get_artifact_validation", "get_artifact_stats"} <= ops  # fmt: skip
+        assert c.get("/nope").headers["content-type"] == PROBLEM
+
+
+def test_sigkill_of_the_worker_mid_bake(svc: Service, slow_obj: tuple[Path, Path]) -> None:
+    """The supervisor restarts the worker, the reaper re-queues the job: it succeeds, once."""
+    obj, png = slow_obj
+    with svc.client() as c:
+        mesh, tex = upload(c, obj)["sha256"], upload(c, png)["sha256"]
+        r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": mesh, "texture": tex}, "params": {"level": 12}})
+        job_id = r.json()["id"]
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            j = c.get(f"/v1/jobs/{job_id}").json()
+            if j["status"] == "running" and j["stage"].startswith("baking"):
+                break
+            time.sleep(0.05)
+        assert j["status"] == "running", j
+        os.kill(int(j["worker"].rsplit(":", 1)[1]), signal.SIGKILL)  # the process running the bake
+        done = wait_job(c, job_id, timeout=180)
+        assert done["status"] == "succeeded", done
+        assert done["attempts"] >= 2
+        first = done["finished_at"]
+        time.sleep(3)  # a late duplicate delivery changes nothing
+        later = c.get(f"/v1/jobs/{job_id}").json()
+        assert later["status"] == "succeeded" and later["finished_at"] == first
+
+
+def test_upload_limit(tmp_path: Path) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_MAX_UPLOAD_BYTES": "1000"})
+    try:
+        with s.client() as c:
+            r = c.post("/v1/assets", params={"filename": "big.bin"}, content=b"x" * 5000)
+            assert r.status_code == 413 and r.headers["content-type"] == PROBLEM
+            assert "limit of 1000 bytes" in r.json()["detail"]
+            assert c.post("/v1/assets", params={"filename": "ok.bin"}, content=b"x" * 500).status_code == 201
+            assert c.post("/v1/assets", content=b"x").status_code == 422
+    finally:
+        s.stop()
+
+
+def test_auth_scopes(tmp_path: Path) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_TOKENS": "read:r-token,write:w-token"})
+    try:
+        with s.client() as anon, s.client("r-token") as reader, s.client("w-token") as writer:
+            r = anon.get("/v1/jobs")
+            assert r.status_code == 401 and r.headers["content-type"] == PROBLEM
+            assert "Bearer" in r.headers["www-authenticate"] and "Authorization" in r.json()["detail"]
+            assert reader.get("/v1/jobs").status_code == 200
+            r = reader.post("/v1/assets", params={"filename": "a.bin"}, content=b"abc")
+            assert r.status_code == 403 and "read scope" in r.json()["detail"]
+            assert writer.post("/v1/assets", params={"filename": "a.bin"}, content=b"abc").status_code == 201
+            assert s.client("wrong").get("/v1/jobs").status_code == 401
+            assert anon.get("/healthz").status_code == 200  # probes stay open
+    finally:
+        s.stop()
+
+
+def test_serve_refuses_an_open_non_loopback_address(tmp_path: Path) -> None:
+    env = dict(os.environ, MICROBAKE_DATA_DIR=str(tmp_path))
+    env.pop("MICROBAKE_TOKENS", None)
+    r = subprocess.run([str(Path(os.sys.executable).parent / "microbake"), "serve", "--host", "0.0.0.0", "--port", "0"],
+                       env=env, capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2 and "no tokens configured" in r.stderr
+
+
+def test_schemathesis_finds_no_server_error(svc: Service) -> None:
+    exe = Path(os.sys.executable).parent / "schemathesis"
+    r = subprocess.run([str(exe), "run", f"{svc.url}/openapi.json", "--checks", "not_a_server_error",
+                        "--max-examples", "15", "--request-timeout", "20", "--exclude-operation-id", "metrics"],
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    _ = httpx

@@ -1,0 +1,238 @@
+"""Plain pipeline functions: inputs on disk -> outputs in memory. No Celery, no database.
+
+Each job kind is one function taking the job's input files (already fetched into a work
+folder), its normalised params and a progress callback, and returning the outputs (name,
+bytes, media type, per-artifact stats and validation) plus the job's stats and validation.
+Bad input raises :class:`JobInputError` (the job fails with that message); anything else is
+a bug or a transient fault and is left to the caller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import time
+import zipfile
+from collections.abc import Callable
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
+
+__all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
+
+# Part of every cache key: a new baker or codec version never reuses old results.
+BAKER_VERSION = f"microbake-{__version__}-omm1-dispc1"
+
+Progress = Callable[[float, str], None]
+
+_MEDIA = {
+    ".glb": "model/gltf-binary",
+    ".gltf": "model/gltf+json",
+    ".bin": "application/octet-stream",
+    ".obj": "model/obj",
+    ".bary": "model/vnd.bary",
+    ".png": "image/png",
+    ".jpg": "image/jpeg",
+    ".jpeg": "image/jpeg",
+    ".tga": "image/x-tga",
+    ".tif": "image/tiff",
+    ".tiff": "image/tiff",
+    ".exr": "image/x-exr",
+    ".dds": "image/vnd-ms.dds",
+    ".zip": "application/zip",
+    ".json": "application/json",
+}
+
+
+def media_type_for(filename: str) -> str:
+    return _MEDIA.get(PurePosixPath(filename).suffix.lower(), "application/octet-stream")
+
+
+class JobInputError(ValueError):
+    """The job's inputs or params cannot be baked; the message says why."""
+
+
+@dataclasses.dataclass
+class Output:
+    name: str
+    data: bytes
+    media_type: str
+    stats: dict[str, Any] | None = None
+    validation: dict[str, Any] | None = None
+
+
+@dataclasses.dataclass
+class Result:
+    outputs: list[Output]
+    stats: dict[str, Any]
+    validation: dict[str, Any]
+    micro_triangles: int = 0
+    bake_seconds: float = 0.0
+
+
+def _validation(data: bytes) -> dict[str, Any]:
+    problems = bary.validate(data)
+    errors = [p for p in problems if p.severity == "error"]
+    return {"valid": not errors, "strict_valid": not problems, "problems": [p.to_dict() for p in problems]}
+
+
+def _safe_path(root: Path, relative: str) -> Path:
+    p = PurePosixPath(relative)
+    if p.is_absolute() or ".." in p.parts or not p.parts:
+        raise JobInputError(f"input file name {relative!r} must be a relative path inside the folder")
+    return root.joinpath(*p.parts)
+
+
+def _omm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress) -> Result:
+    mesh, name = files["mesh"], names["mesh"]
+    suffix = PurePosixPath(name).suffix.lower()
+    src = work / "src"
+    src.mkdir(exist_ok=True)
+    texture = None
+    if suffix == ".zip":
+        try:
+            with zipfile.ZipFile(mesh) as z:
+                for info in z.infolist():
+                    if info.is_dir():
+                        continue
+                    dst = _safe_path(src, info.filename)
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    dst.write_bytes(z.read(info))
+        except zipfile.BadZipFile:
+            raise JobInputError(f"{name}: not a zip archive") from None
+        found = sorted(p for p in src.rglob("*") if p.suffix.lower() in (".gltf", ".glb"))
+        if not found:
+            raise JobInputError(f"{name}: the archive holds no .gltf or .glb")
+        path = min(found, key=lambda p: (len(p.parts), str(p)))
+    elif suffix in (".glb", ".gltf", ".obj"):
+        path = src / PurePosixPath(name).name
+        path.write_bytes(mesh.read_bytes())
+        for rel, f in files.items():
+            if rel.startswith("files/"):
+                dst = _safe_path(src, rel[len("files/") :])
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                dst.write_bytes(f.read_bytes())
+        if suffix == ".obj":
+            if "texture" not in files:
+                raise JobInputError("an OBJ mesh needs a texture input")
+            texture = src / ("texture" + PurePosixPath(names["texture"]).suffix.lower())
+            texture.write_bytes(files["texture"].read_bytes())
+    else:
+        raise JobInputError(f"{name}: an omm mesh is a .glb, .gltf, .zip (of a glTF folder) or .obj")
+    progress(0.1, "baking")
+    t0 = time.perf_counter()
+    try:
+        asset = omm_assets.bake_asset(
+            path,
+            texture=texture,
+            level=params["level"],
+            auto=params["auto"],
+            texels_per_microtri=params["texels_per_microtri"],
+            max_level=params["max_level"],
+            format=params["format"],
+            cutoff=params["cutoff"],
+            compare=params["compare"],
+            filter=params["filter"],
+            address=params["address"],
+            promotion=params["promotion"],
+            include_blend=params["include_blend"],
+            mips=params["mips"],
+            max_array_bytes=params["max_array_bytes"],
+            special_indices=params["special_indices"],
+            dedup=params["dedup"],
+            threads=params.get("_threads", 1),
+            progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
+        )
+    except (omm.OmmError, gltf.GltfError, images.ImageError) as e:
+        raise JobInputError(str(e)) from None
+    bake_seconds = time.perf_counter() - t0
+    if not asset.primitives:
+        raise JobInputError(f"{name}: nothing to bake ({'; '.join(asset.warnings) or 'no MASK primitive'})")
+    progress(0.85, "writing outputs")
+    stem = PurePosixPath(name).stem
+    stats = asset.stats()
+    stats["source"] = name
+    bary_bytes = asset.to_bary()
+    validation = _validation(bary_bytes)
+    outputs = [Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, validation)]
+    if asset.kind == "gltf":
+        glb = asset.to_gltf().to_glb()
+        outputs.insert(0, Output(f"{stem}.omm.glb", glb, "model/gltf-binary", stats,
+                                 {"valid": True, "extension": omm_assets.EXTENSION,
+                                  "micromaps": len(asset.primitives)}))  # fmt: skip
+    png = io.BytesIO()
+    preview_path = work / "preview.png"
+    images.save_png(preview_path, omm_assets.render_preview(asset, size=512))
+    png.write(preview_path.read_bytes())
+    outputs.append(Output("preview.png", png.getvalue(), "image/png"))
+    outputs.append(Output("stats.json", json.dumps(stats, indent=2).encode(), "application/json"))
+    mt = sum(p.bake.stats()["micro_triangles"] for p in asset.primitives)
+    return Result(outputs, stats, validation, micro_triangles=mt, bake_seconds=bake_seconds)
+
+
+def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], progress: Progress) -> Result:
+    data = files["bary"].read_bytes()
+    mesh = None
+    if "mesh" in files:
+        try:
+            mesh = dmm.read_obj_triangles(str(files["mesh"]))
+        except (OSError, ValueError, IndexError) as e:
+            raise JobInputError(f"{names['mesh']}: not a usable OBJ ({e})") from None
+    progress(0.1, "compressing")
+    t0 = time.perf_counter()
+    try:
+        out, stats = dmm.compress_bary(
+            data,
+            mesh=mesh,
+            min_psnr=50.0 if params["psnr"] is None else params["psnr"],
+            max_error=params["max_error"],
+            formats=params["formats"],
+            lossless_boundary=params["lossless_boundary"],
+            strategy=params["strategy"],
+            threads=params.get("_threads", 1),
+        )
+    except (dmm.DmmError, ValueError) as e:
+        raise JobInputError(f"{names['bary']}: {e}") from None
+    seconds = time.perf_counter() - t0
+    validation = _validation(out)
+    stem = PurePosixPath(names["bary"]).stem
+    outputs = [
+        Output(f"{stem}.dispc1.bary", out, "model/vnd.bary", stats, validation),
+        Output("stats.json", json.dumps(stats, indent=2).encode(), "application/json"),
+    ]
+    return Result(outputs, stats, validation, bake_seconds=seconds)
+
+
+def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, Any]) -> Result:
+    data = files["bary"].read_bytes()
+    v = _validation(data)
+    stats: dict[str, Any] = {"bytes": len(data)}
+    try:
+        stats.update(bary.summary(bary.from_bytes(data)))
+    except bary.BaryError:
+        pass
+    ok = v["strict_valid"] if params["strict"] else v["valid"]
+    v["passed"] = ok
+    return Result([Output("validation.json", json.dumps(v, indent=2).encode(), "application/json")], stats, v)
+
+
+def run_pipeline(
+    kind: str, files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+) -> Result:
+    """``files``: input role -> local path (glTF side files as ``files/<relative uri>``);
+    ``names``: role -> the asset's file name."""
+    if kind == "omm":
+        if "mesh" not in files:
+            raise JobInputError("an omm job needs inputs.mesh")
+        return _omm(files, names, params, work, progress)
+    if kind == "dmm-compress":
+        if "bary" not in files:
+            raise JobInputError("a dmm-compress job needs inputs.bary")
+        return _dmm(files, names, params, progress)
+    if kind == "validate":
+        if "bary" not in files:
+            raise JobInputError("a validate job needs inputs.bary")
+        return _validate(files, names, params)
+    raise JobInputError(f"unknown job kind {kind!r}")

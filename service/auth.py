@@ -22,8 +22,11 @@ def require(scope: str):  # type: ignore[no-untyped-def]
         kind, _, token = header.partition(" ")
         challenge = {"WWW-Authenticate": 'Bearer realm="microbake"'}
         if kind.lower() != "bearer" or not token:
-            raise ApiError(401, "send Authorization: Bearer <token> (tokens are configured with MICROBAKE_TOKENS)",
-                           headers=challenge)  # fmt: skip
+            raise ApiError(
+                401,
+                "send Authorization: Bearer <token> (tokens are configured with MICROBAKE_TOKENS)",
+                headers=challenge,
+            )
         for t in settings.tokens:
             if hmac.compare_digest(t.token, token):
                 if scope == "write" and t.scope != "write":

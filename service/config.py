@@ -52,10 +52,6 @@ class Settings:
         return self.data_dir / "broker"
 
 
-def _bool(v: str) -> bool:
-    return v.strip().lower() in ("1", "true", "yes", "on")
-
-
 def _tokens(value: Any) -> tuple[Token, ...]:
     """``"read:abc,write:def"`` or a TOML list of {token, scope} tables."""
     out = []

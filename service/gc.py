@@ -22,8 +22,9 @@ __all__ = ["collect"]
 def collect(db: Database, store: BlobStore, retention_seconds: float) -> dict[str, Any]:
     cutoff = utcnow() - dt.timedelta(seconds=retention_seconds)
     with db.session() as s:
-        old_jobs = s.scalars(select(Job.id).where(Job.status.in_(("succeeded", "failed", "canceled")),
-                                                  Job.finished_at < cutoff)).all()  # fmt: skip
+        old_jobs = s.scalars(
+            select(Job.id).where(Job.status.in_(("succeeded", "failed", "canceled")), Job.finished_at < cutoff)
+        ).all()
         if old_jobs:
             s.execute(delete(Artifact).where(Artifact.job_id.in_(old_jobs)))
             s.execute(delete(Job).where(Job.id.in_(old_jobs)))
@@ -31,8 +32,9 @@ def collect(db: Database, store: BlobStore, retention_seconds: float) -> dict[st
         for inputs in s.scalars(select(Job.inputs)).all():
             for v in inputs.values():
                 used.update(v.values() if isinstance(v, dict) else [v])
-        stale = [a.sha256 for a in s.scalars(select(Asset).where(Asset.last_used_at < cutoff)).all()
-                 if a.sha256 not in used]  # fmt: skip
+        stale = [
+            a.sha256 for a in s.scalars(select(Asset).where(Asset.last_used_at < cutoff)).all() if a.sha256 not in used
+        ]
         if stale:
             s.execute(delete(Asset).where(Asset.sha256.in_(stale)))
         keep = set(s.scalars(select(Asset.sha256)).all()) | set(s.scalars(select(Artifact.sha256)).all())

@@ -12,22 +12,53 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 __all__ = ["ApiError", "install_handlers", "problem_response"]
 
 MEDIA = "application/problem+json"
-TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-          409: "Conflict", 413: "Payload too large", 415: "Unsupported media type", 422: "Unprocessable content",
-          500: "Internal server error", 503: "Service unavailable"}  # fmt: skip
+TITLES = {
+    400: "Bad request",
+    401: "Unauthorized",
+    403: "Forbidden",
+    404: "Not found",
+    405: "Method not allowed",
+    409: "Conflict",
+    413: "Payload too large",
+    415: "Unsupported media type",
+    422: "Unprocessable content",
+    500: "Internal server error",
+    503: "Service unavailable",
+}
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, detail: str, *, title: str | None = None, type_: str = "about:blank",
-                 headers: dict[str, str] | None = None, **extra: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        *,
+        title: str | None = None,
+        type_: str = "about:blank",
+        headers: dict[str, str] | None = None,
+        **extra: Any,
+    ) -> None:
         super().__init__(detail)
         self.status, self.detail, self.title, self.type, self.headers, self.extra = (
-            status, detail, title or TITLES.get(status, "Error"), type_, headers, extra)  # fmt: skip
+            status,
+            detail,
+            title or TITLES.get(status, "Error"),
+            type_,
+            headers,
+            extra,
+        )
 
 
-def problem_response(status: int, detail: str, *, title: str | None = None, instance: str | None = None,
-                     type_: str = "about:blank", headers: dict[str, str] | None = None,
-                     **extra: Any) -> JSONResponse:  # fmt: skip
+def problem_response(
+    status: int,
+    detail: str,
+    *,
+    title: str | None = None,
+    instance: str | None = None,
+    type_: str = "about:blank",
+    headers: dict[str, str] | None = None,
+    **extra: Any,
+) -> JSONResponse:
     body = {"type": type_, "title": title or TITLES.get(status, "Error"), "status": status, "detail": detail}
     if instance:
         body["instance"] = instance
@@ -38,13 +69,16 @@ def problem_response(status: int, detail: str, *, title: str | None = None, inst
 def install_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api(request: Request, e: ApiError) -> JSONResponse:
-        return problem_response(e.status, e.detail, title=e.title, instance=request.url.path, type_=e.type,
-                                headers=e.headers, **e.extra)  # fmt: skip
+        return problem_response(
+            e.status, e.detail, title=e.title, instance=request.url.path, type_=e.type, headers=e.headers, **e.extra
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, e: RequestValidationError) -> JSONResponse:
-        errors = [{"loc": list(err.get("loc", ())), "msg": err.get("msg", ""), "type": err.get("type", "")}
-                  for err in e.errors()]  # fmt: skip
+        errors = [
+            {"loc": list(err.get("loc", ())), "msg": err.get("msg", ""), "type": err.get("type", "")}
+            for err in e.errors()
+        ]
         first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
         where = ".".join(str(x) for x in first["loc"] if x != "body") or "request"
         detail = f"{where}: {first['msg']}" + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else "")

@@ -219,8 +219,12 @@ class S3Store:
 
 def make_store(settings: Any) -> BlobStore:
     if settings.store == "s3":
-        return S3Store(settings.s3_bucket, endpoint_url=settings.s3_endpoint_url, prefix=settings.s3_prefix,
-                       tmp=settings.data_dir / "tmp")  # fmt: skip
+        return S3Store(
+            settings.s3_bucket,
+            endpoint_url=settings.s3_endpoint_url,
+            prefix=settings.s3_prefix,
+            tmp=settings.data_dir / "tmp",
+        )
     if settings.store != "fs":
         raise ValueError(f"MICROBAKE_STORE is fs or s3, not {settings.store!r}")
     return FileStore(settings.data_dir / "blobs")

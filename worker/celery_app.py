@@ -50,7 +50,7 @@ def make_celery(settings: Settings) -> Celery:
         broker_heartbeat=0,
     )
 
-    @app.task(name=TASK_NAME, bind=True, max_retries=5)
+    @app.task(name=TASK_NAME, bind=True, max_retries=5)  # type: ignore[untyped-decorator]
     def run_job_task(self: Any, job_id: str) -> str:
         from microbake.worker.runner import TransientError, run_job
 
@@ -58,7 +58,7 @@ def make_celery(settings: Settings) -> Celery:
         try:
             return run_job(job_id, settings, db, store)
         except TransientError as e:
-            raise self.retry(exc=e, countdown=min(60, 2 ** self.request.retries)) from e
+            raise self.retry(exc=e, countdown=min(60, 2**self.request.retries)) from e
 
     return app
 

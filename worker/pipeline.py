@@ -9,6 +9,7 @@ a bug or a transient fault and is left to the caller.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import json
@@ -85,7 +86,9 @@ def _safe_path(root: Path, relative: str) -> Path:
     return root.joinpath(*p.parts)
 
 
-def _omm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress) -> Result:
+def _omm(
+    files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+) -> Result:
     mesh, name = files["mesh"], names["mesh"]
     suffix = PurePosixPath(name).suffix.lower()
     src = work / "src"
@@ -159,9 +162,16 @@ def _omm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
     outputs = [Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, validation)]
     if asset.kind == "gltf":
         glb = asset.to_gltf().to_glb()
-        outputs.insert(0, Output(f"{stem}.omm.glb", glb, "model/gltf-binary", stats,
-                                 {"valid": True, "extension": omm_assets.EXTENSION,
-                                  "micromaps": len(asset.primitives)}))  # fmt: skip
+        outputs.insert(
+            0,
+            Output(
+                f"{stem}.omm.glb",
+                glb,
+                "model/gltf-binary",
+                stats,
+                {"valid": True, "extension": omm_assets.EXTENSION, "micromaps": len(asset.primitives)},
+            ),
+        )
     png = io.BytesIO()
     preview_path = work / "preview.png"
     images.save_png(preview_path, omm_assets.render_preview(asset, size=512))
@@ -209,10 +219,8 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
     data = files["bary"].read_bytes()
     v = _validation(data)
     stats: dict[str, Any] = {"bytes": len(data)}
-    try:
+    with contextlib.suppress(bary.BaryError):
         stats.update(bary.summary(bary.from_bytes(data)))
-    except bary.BaryError:
-        pass
     ok = v["strict_valid"] if params["strict"] else v["valid"]
     v["passed"] = ok
     return Result([Output("validation.json", json.dumps(v, indent=2).encode(), "application/json")], stats, v)

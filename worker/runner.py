@@ -62,9 +62,9 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
             if job.status in ("succeeded", "failed", "canceled"):
                 return f"already {job.status}"
             beat = _aware(job.heartbeat_at)
-            if job.status == "running" and job.worker != me and beat is not None:
-                if (now - beat).total_seconds() < settings.stale_after:
-                    return "held by another worker"
+            fresh = beat is not None and (now - beat).total_seconds() < settings.stale_after
+            if job.status == "running" and job.worker != me and fresh:
+                return "held by another worker"
             job.status, job.worker, job.attempts = "running", me, job.attempts + 1
             job.started_at = job.started_at or now
             job.heartbeat_at, job.progress, job.stage = now, 0.0, "fetching inputs"
@@ -74,7 +74,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
 
     stop = threading.Event()
     canceled = threading.Event()
-    state = {"progress": 0.0, "stage": "fetching inputs"}
+    state: dict[str, Any] = {"progress": 0.0, "stage": "fetching inputs"}
 
     def beat_loop() -> None:
         while not stop.wait(settings.heartbeat_seconds):
@@ -113,17 +113,35 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
         with db.session() as s:
             for o, m in zip(result.outputs, manifest, strict=True):
                 if s.get(Artifact, m["sha256"]) is None:
-                    s.add(Artifact(sha256=m["sha256"], size=m["size"], media_type=m["media_type"], name=o.name,
-                                   job_id=job_id, stats=o.stats, validation=o.validation,
-                                   valid=None if o.validation is None else bool(o.validation.get("valid"))))  # fmt: skip
+                    s.add(
+                        Artifact(
+                            sha256=m["sha256"],
+                            size=m["size"],
+                            media_type=m["media_type"],
+                            name=o.name,
+                            job_id=job_id,
+                            stats=o.stats,
+                            validation=o.validation,
+                            valid=None if o.validation is None else bool(o.validation.get("valid")),
+                        )
+                    )
             done = s.execute(
                 update(Job)
                 .where(Job.id == job_id, Job.status == "running", Job.worker == me)
-                .values(status="succeeded", progress=1.0, stage="done", finished_at=utcnow(), manifest=manifest,
-                        stats=result.stats, validation=result.validation, error=None,
-                        bake_seconds=result.bake_seconds, micro_triangles=result.micro_triangles)  # fmt: skip
+                .values(
+                    status="succeeded",
+                    progress=1.0,
+                    stage="done",
+                    finished_at=utcnow(),
+                    manifest=manifest,
+                    stats=result.stats,
+                    validation=result.validation,
+                    error=None,
+                    bake_seconds=result.bake_seconds,
+                    micro_triangles=result.micro_triangles,
+                )
             )
-            if done.rowcount != 1:
+            if done.rowcount != 1:  # type: ignore[attr-defined]
                 s.rollback()
                 return "lost the job to another worker or a cancel"
         return "succeeded"
@@ -135,8 +153,11 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
     except (OperationalError, OSError, ConnectionError) as e:
         # transient: back to queued for the retry
         with db.session() as s:
-            s.execute(update(Job).where(Job.id == job_id, Job.worker == me, Job.status == "running")
-                      .values(status="queued", stage=f"retrying after: {e}", worker=None))  # fmt: skip
+            s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.worker == me, Job.status == "running")
+                .values(status="queued", stage=f"retrying after: {e}", worker=None)
+            )
         raise TransientError(str(e)) from e
     except Exception as e:  # a bug: fail the job with what happened, keep the worker alive
         if type(e).__name__ in ("SoftTimeLimitExceeded", "TimeLimitExceeded"):
@@ -154,11 +175,16 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
 
 def _finish(db: Database, job_id: str, me: str, status: str, problem: dict[str, Any]) -> None:
     with db.session() as s:
-        s.execute(update(Job).where(Job.id == job_id, Job.worker == me, Job.status == "running")
-                  .values(status=status, error=problem, finished_at=utcnow(), stage=status))  # fmt: skip
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.worker == me, Job.status == "running")
+            .values(status=status, error=problem, finished_at=utcnow(), stage=status)
+        )
 
 
-def _fetch(inputs: dict[str, Any], db: Database, store: BlobStore, work: Path) -> tuple[dict[str, Path], dict[str, str]]:
+def _fetch(
+    inputs: dict[str, Any], db: Database, store: BlobStore, work: Path
+) -> tuple[dict[str, Path], dict[str, str]]:
     """Copies every input blob into the work folder: role -> path, role -> file name."""
     files: dict[str, Path] = {}
     names: dict[str, str] = {}
@@ -211,4 +237,4 @@ def wait_for(predicate: Any, timeout: float, interval: float = 0.05) -> bool:
         if predicate():
             return True
         time.sleep(interval)
-    return predicate()
+    return bool(predicate())

@@ -97,7 +97,7 @@ def serve_cmd(
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     try:
         app = create_app(settings, open_access=open_access)
-    except Exception as e:  # noqa: BLE001 - a one-line reason instead of a traceback
+    except Exception as e:
         fail(f"cannot start: {type(e).__name__}: {e}", code=1)
     sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -114,8 +114,9 @@ def serve_cmd(
     url = f"http://{host if ':' not in host else f'[{host}]'}:{port}"
     typer.echo(f"Microbake {'(embedded worker) ' if sup else ''}serving on {url}  (data: {settings.data_dir})")
     if open_access:
-        typer.echo("warning: no tokens configured; the API is open to anyone who can reach this loopback address",
-                   err=True)  # fmt: skip
+        typer.echo(
+            "warning: no tokens configured; the API is open to anyone who can reach this loopback address", err=True
+        )
     config = uvicorn.Config(app, log_level="warning", access_log=False)
     server = uvicorn.Server(config)
     try:
@@ -127,9 +128,9 @@ def serve_cmd(
 
 @serve_app.command("worker")
 def worker_cmd(
-    concurrency: Annotated[int | None, typer.Option("--concurrency", help="Processes [MICROBAKE_WORKER_CONCURRENCY].")] = (
-        None
-    ),
+    concurrency: Annotated[
+        int | None, typer.Option("--concurrency", help="Processes [MICROBAKE_WORKER_CONCURRENCY].")
+    ] = (None),
     pool: Annotated[str, typer.Option("--pool", help="prefork or solo.")] = "prefork",
 ) -> None:
     """Run a Celery worker for the configured broker (MICROBAKE_BROKER_URL)."""
@@ -146,5 +147,17 @@ def worker_cmd(
     warnings.filterwarnings("ignore", message=".*superuser privileges.*")
     app = make_celery(settings)
     n = concurrency or settings.worker_concurrency
-    app.worker_main(["--quiet", "worker", "-Q", "microbake", f"--concurrency={n}", f"--pool={pool}", "--loglevel=WARNING",
-                     f"--hostname=microbake-{os.getpid()}@%h", "--without-gossip", "--without-mingle"])  # fmt: skip
+    app.worker_main(
+        [
+            "--quiet",
+            "worker",
+            "-Q",
+            "microbake",
+            f"--concurrency={n}",
+            f"--pool={pool}",
+            "--loglevel=WARNING",
+            f"--hostname=microbake-{os.getpid()}@%h",
+            "--without-gossip",
+            "--without-mingle",
+        ]
+    )

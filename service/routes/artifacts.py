@@ -20,19 +20,29 @@ def _lookup(request: Request, sha256: str) -> Artifact:
     if not _SHA.match(sha256):
         raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
     with request.app.state.db.session() as s:
-        row = s.get(Artifact, sha256)
+        row: Artifact | None = s.get(Artifact, sha256)
     if row is None:
         raise ApiError(404, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
     return row
 
 
-@router.get("/{sha256}", operation_id="download_artifact", response_class=StreamingResponse,
-            responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}})  # fmt: skip
+@router.get(
+    "/{sha256}",
+    operation_id="download_artifact",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
+)
 def download_artifact(request: Request, sha256: str) -> StreamingResponse:
     row = _lookup(request, sha256)
-    return StreamingResponse(request.app.state.store.open_chunks(sha256), media_type=row.media_type,
-                             headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"',
-                                      "Content-Disposition": f'attachment; filename="{row.name}"'})  # fmt: skip
+    return StreamingResponse(
+        request.app.state.store.open_chunks(sha256),
+        media_type=row.media_type,
+        headers={
+            "Content-Length": str(row.size),
+            "ETag": f'"{sha256}"',
+            "Content-Disposition": f'attachment; filename="{row.name}"',
+        },
+    )
 
 
 @router.get("/{sha256}/validation", operation_id="get_artifact_validation", responses={404: {"description": "Unknown"}})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import AsyncIterator
 from pathlib import PurePosixPath
 from typing import Annotated
 
@@ -29,8 +30,7 @@ async def _multipart_file(request: Request):  # type: ignore[no-untyped-def]
     """The first file part of a multipart body, streamed (python-multipart's parser)."""
     from starlette.formparsers import MultiPartException, MultiPartParser
 
-    parser = MultiPartParser(request.headers, request.stream(), max_files=1, max_fields=10,
-                             max_part_size=1024 * 1024)  # fmt: skip
+    parser = MultiPartParser(request.headers, request.stream(), max_files=1, max_fields=10, max_part_size=1024 * 1024)
     try:
         form = await parser.parse()
     except (MultiPartException, ValueError, KeyError) as e:
@@ -46,16 +46,21 @@ async def _multipart_file(request: Request):  # type: ignore[no-untyped-def]
     operation_id="upload_asset",
     status_code=201,
     response_model=Asset,
-    responses={200: {"model": Asset, "description": "These bytes were stored already"},
-               413: {"description": "Larger than the configured limit"}},  # fmt: skip
+    responses={
+        200: {"model": Asset, "description": "These bytes were stored already"},
+        413: {"description": "Larger than the configured limit"},
+    },
     dependencies=[Depends(require("write"))],
     openapi_extra={
         "requestBody": {
             "content": {
                 "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
                 "multipart/form-data": {
-                    "schema": {"type": "object", "properties": {"file": {"type": "string", "format": "binary"}},
-                               "required": ["file"]}  # fmt: skip
+                    "schema": {
+                        "type": "object",
+                        "properties": {"file": {"type": "string", "format": "binary"}},
+                        "required": ["file"],
+                    }
                 },
             },
             "required": True,
@@ -81,14 +86,16 @@ async def upload_asset(
             part = await _multipart_file(request)
             name = filename or part.filename or "upload.bin"
 
-            async def chunks():  # type: ignore[no-untyped-def]
+            async def chunks() -> AsyncIterator[bytes]:
                 while chunk := await part.read(1 << 20):
                     yield chunk
 
             path, sha, size = await spool(chunks(), tmp_dir, limit)
         else:
             if not filename:
-                raise ApiError(422, "a raw upload needs ?filename=NAME (e.g. scene.glb); or send multipart -F file=@...")
+                raise ApiError(
+                    422, "a raw upload needs ?filename=NAME (e.g. scene.glb); or send multipart -F file=@..."
+                )
             name = filename
             path, sha, size = await spool(request.stream(), tmp_dir, limit)
     except TooLarge as e:
@@ -117,20 +124,30 @@ def _lookup(request: Request, sha256: str) -> AssetRow:
     if not _SHA.match(sha256):
         raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
     with request.app.state.db.session() as s:
-        row = s.get(AssetRow, sha256)
+        row: AssetRow | None = s.get(AssetRow, sha256)
     if row is None:
         raise ApiError(404, f"no asset {sha256}; upload it with POST /v1/assets")
     return row
 
 
-@router.get("/{sha256}", operation_id="download_asset", dependencies=[Depends(require("read"))],
-            response_class=StreamingResponse,
-            responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}})  # fmt: skip
+@router.get(
+    "/{sha256}",
+    operation_id="download_asset",
+    dependencies=[Depends(require("read"))],
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
+)
 def download_asset(request: Request, sha256: str) -> StreamingResponse:
     row = _lookup(request, sha256)
-    return StreamingResponse(request.app.state.store.open_chunks(sha256), media_type=row.media_type,
-                             headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"',
-                                      "Content-Disposition": f'attachment; filename="{row.filename}"'})  # fmt: skip
+    return StreamingResponse(
+        request.app.state.store.open_chunks(sha256),
+        media_type=row.media_type,
+        headers={
+            "Content-Length": str(row.size),
+            "ETag": f'"{sha256}"',
+            "Content-Disposition": f'attachment; filename="{row.filename}"',
+        },
+    )
 
 
 @router.head("/{sha256}", operation_id="head_asset", dependencies=[Depends(require("read"))])

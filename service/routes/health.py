@@ -28,15 +28,18 @@ def readyz(request: Request) -> Response:
         try:
             probe()
             checks[name] = "ok"
-        except Exception as e:  # noqa: BLE001 - any failure means not ready
+        except Exception as e:
             checks[name] = f"error: {type(e).__name__}: {e}"
     ok = all(v == "ok" for v in checks.values())
     body = {"status": "ok" if ok else "unavailable", "checks": checks}
     if ok:
         return JSONResponse(body)
     detail = "; ".join(f"{k} {v}" for k, v in checks.items() if v != "ok")
-    return JSONResponse({"type": "about:blank", "title": "Service unavailable", "status": 503, "detail": detail,
-                         "checks": checks}, status_code=503, media_type="application/problem+json")  # fmt: skip
+    return JSONResponse(
+        {"type": "about:blank", "title": "Service unavailable", "status": 503, "detail": detail, "checks": checks},
+        status_code=503,
+        media_type="application/problem+json",
+    )
 
 
 @router.get("/metrics", operation_id="metrics", response_class=PlainTextResponse)
@@ -48,10 +51,12 @@ def metrics(request: Request) -> PlainTextResponse:
         by_state = dict(s.execute(select(Job.status, func.count()).group_by(Job.status)).all())
         done = s.execute(
             select(Job.kind, func.count(), func.sum(Job.bake_seconds), func.sum(Job.micro_triangles))
-            .where(Job.status == "succeeded").group_by(Job.kind)
-        ).all()  # fmt: skip
-        durations = s.execute(select(Job.started_at, Job.finished_at).where(Job.status == "succeeded",
-                                                                             Job.started_at.is_not(None))).all()  # fmt: skip
+            .where(Job.status == "succeeded")
+            .group_by(Job.kind)
+        ).all()
+        durations = s.execute(
+            select(Job.started_at, Job.finished_at).where(Job.status == "succeeded", Job.started_at.is_not(None))
+        ).all()
     lines.append("# HELP microbake_jobs Jobs by state.")
     lines.append("# TYPE microbake_jobs gauge")
     for st in ("queued", "running", "succeeded", "failed", "canceled"):

@@ -31,12 +31,15 @@ def _aware(t: datetime | None) -> datetime | None:
 
 
 def to_model(row: JobRow, cached: bool = False) -> Job:
-    return Job(id=row.id, kind=row.kind, status=row.status, cached=cached, progress=row.progress,  # type: ignore[arg-type]
-               stage=row.stage, inputs=row.inputs, params=row.params, attempts=row.attempts, worker=row.worker,
-               created_at=_aware(row.created_at), started_at=_aware(row.started_at),
-               finished_at=_aware(row.finished_at),
-               manifest=row.manifest or [], stats=row.stats, validation=row.validation,
-               error=row.error)  # fmt: skip
+    return Job.model_validate(
+        {
+            "id": row.id, "kind": row.kind, "status": row.status, "cached": cached, "progress": row.progress,
+            "stage": row.stage, "inputs": row.inputs, "params": row.params, "attempts": row.attempts,
+            "worker": row.worker, "created_at": _aware(row.created_at), "started_at": _aware(row.started_at),
+            "finished_at": _aware(row.finished_at), "manifest": row.manifest or [], "stats": row.stats,
+            "validation": row.validation, "error": row.error,
+        }
+    )  # fmt: skip
 
 
 def _cache_key(kind: str, inputs: dict[str, Any], params: dict[str, Any]) -> str:
@@ -44,10 +47,17 @@ def _cache_key(kind: str, inputs: dict[str, Any], params: dict[str, Any]) -> str
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-@router.post("", operation_id="create_job", status_code=202, response_model=Job,
-             responses={200: {"model": Job, "description": "A cached result or the job of a repeated Idempotency-Key"},
-                        404: {"description": "An input asset does not exist"}},
-             dependencies=[Depends(require("write"))])  # fmt: skip
+@router.post(
+    "",
+    operation_id="create_job",
+    status_code=202,
+    response_model=Job,
+    responses={
+        200: {"model": Job, "description": "A cached result or the job of a repeated Idempotency-Key"},
+        404: {"description": "An input asset does not exist"},
+    },
+    dependencies=[Depends(require("write"))],
+)
 def create_job(
     request: Request,
     response: Response,
@@ -72,8 +82,12 @@ def create_job(
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"]) or "params"
-        raise ApiError(422, f"params.{where}: {err['msg']}", title="Invalid params",
-                       errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"]} for x in e.errors()]) from None  # fmt: skip
+        raise ApiError(
+            422,
+            f"params.{where}: {err['msg']}",
+            title="Invalid params",
+            errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"]} for x in e.errors()],
+        ) from None
     inputs = body.model_dump()["inputs"]
     shas = [v for v in inputs.values() if isinstance(v, str)]
     shas += [v for d in inputs.values() if isinstance(d, dict) for v in d.values()]
@@ -83,14 +97,26 @@ def create_job(
         raise ApiError(404, f"input asset {missing[0]} does not exist; upload it with POST /v1/assets first")
     key = _cache_key(body.kind, inputs, params)
     with db.session() as s:
-        done = s.scalars(select(JobRow).where(JobRow.cache_key == key, JobRow.status == "succeeded")
-                         .order_by(JobRow.finished_at)).first()  # fmt: skip
+        done = s.scalars(
+            select(JobRow).where(JobRow.cache_key == key, JobRow.status == "succeeded").order_by(JobRow.finished_at)
+        ).first()
         if done is not None:
             response.status_code = 200
             return to_model(done, cached=True)
-    row = JobRow(id=str(uuid.uuid4()), kind=body.kind, status="queued", inputs=inputs, params=params, cache_key=key,
-                 idempotency_key=idempotency_key, progress=0.0, stage="queued", attempts=0, created_at=utcnow(),
-                 heartbeat_at=None)  # fmt: skip
+    row = JobRow(
+        id=str(uuid.uuid4()),
+        kind=body.kind,
+        status="queued",
+        inputs=inputs,
+        params=params,
+        cache_key=key,
+        idempotency_key=idempotency_key,
+        progress=0.0,
+        stage="queued",
+        attempts=0,
+        created_at=utcnow(),
+        heartbeat_at=None,
+    )
     try:
         with db.session() as s:
             s.add(row)
@@ -106,14 +132,19 @@ def create_job(
 
 def _get(request: Request, job_id: str) -> JobRow:
     with request.app.state.db.session() as s:
-        row = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, job_id)
     if row is None:
         raise ApiError(404, f"no job {job_id}")
     return row
 
 
-@router.get("/{job_id}", operation_id="get_job", response_model=Job, dependencies=[Depends(require("read"))],
-            responses={404: {"description": "Unknown job"}})  # fmt: skip
+@router.get(
+    "/{job_id}",
+    operation_id="get_job",
+    response_model=Job,
+    dependencies=[Depends(require("read"))],
+    responses={404: {"description": "Unknown job"}},
+)
 def get_job(request: Request, job_id: str) -> Job:
     return to_model(_get(request, job_id))
 
@@ -151,11 +182,16 @@ def list_jobs(
     return JobList(items=[to_model(r) for r in rows], next_cursor=nxt, total=total)
 
 
-@router.post("/{job_id}/cancel", operation_id="cancel_job", response_model=Job, dependencies=[Depends(require("write"))],
-             responses={404: {"description": "Unknown job"}, 409: {"description": "Already finished"}})  # fmt: skip
+@router.post(
+    "/{job_id}/cancel",
+    operation_id="cancel_job",
+    response_model=Job,
+    dependencies=[Depends(require("write"))],
+    responses={404: {"description": "Unknown job"}, 409: {"description": "Already finished"}},
+)
 def cancel_job(request: Request, job_id: str) -> Job:
     with request.app.state.db.session() as s:
-        row = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, job_id)
         if row is None:
             raise ApiError(404, f"no job {job_id}")
         if row.status in ("succeeded", "failed"):
@@ -165,12 +201,17 @@ def cancel_job(request: Request, job_id: str) -> Job:
     return to_model(_get(request, job_id))
 
 
-@router.post("/{job_id}/retry", operation_id="retry_job", status_code=202, response_model=Job,
-             dependencies=[Depends(require("write"))],
-             responses={404: {"description": "Unknown job"}, 409: {"description": "Not failed"}})  # fmt: skip
+@router.post(
+    "/{job_id}/retry",
+    operation_id="retry_job",
+    status_code=202,
+    response_model=Job,
+    dependencies=[Depends(require("write"))],
+    responses={404: {"description": "Unknown job"}, 409: {"description": "Not failed"}},
+)
 def retry_job(request: Request, job_id: str) -> Job:
     with request.app.state.db.session() as s:
-        row = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, job_id)
         if row is None:
             raise ApiError(404, f"no job {job_id}")
         if row.status not in ("failed", "canceled"):

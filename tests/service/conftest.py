@@ -71,8 +71,14 @@ class Service:
         self.url = f"http://127.0.0.1:{self.port}"
         self.data = tmp / "data"
         self.env = dict(os.environ)
-        self.env.update({"MICROBAKE_DATA_DIR": str(self.data), "MICROBAKE_STALE_AFTER": "4",
-                         "MICROBAKE_REAPER_INTERVAL": "1", "MICROBAKE_HEARTBEAT_SECONDS": "0.5"})  # fmt: skip
+        self.env.update(
+            {
+                "MICROBAKE_DATA_DIR": str(self.data),
+                "MICROBAKE_STALE_AFTER": "4",
+                "MICROBAKE_REAPER_INTERVAL": "1",
+                "MICROBAKE_HEARTBEAT_SECONDS": "0.5",
+            }
+        )
         self.env.update(env or {})
         self.api = Proc([str(BIN / "microbake"), "serve", "--port", str(self.port)], self.env, tmp / "serve.log")
         self.workers = [
@@ -101,8 +107,11 @@ def redis_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     assert exe, "redis-server is missing: `make test` installs it (apt-get install redis-server)"
     port = free_port()
     d = tmp_path_factory.mktemp("redis")
-    p = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
-                          "--dir", str(d)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    p = subprocess.Popen(
+        [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", str(d)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     import redis
 
     r = redis.Redis(port=port)

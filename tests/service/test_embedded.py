@@ -58,8 +58,12 @@ def test_readme_walkthrough_verbatim(svc: Service, tmp_path: Path) -> None:
 def test_assets_are_content_addressed(svc: Service, tmp_path: Path) -> None:
     data = (SHARED / "vectors" / "bary" / "valid").glob("*.bary").__next__().read_bytes()
     with svc.client() as c:
-        r1 = c.post("/v1/assets", params={"filename": "a.bary"}, content=data,
-                    headers={"content-type": "application/octet-stream"})  # fmt: skip
+        r1 = c.post(
+            "/v1/assets",
+            params={"filename": "a.bary"},
+            content=data,
+            headers={"content-type": "application/octet-stream"},
+        )
         assert r1.status_code == 201 and r1.json()["media_type"] == "model/vnd.bary"
         assert r1.json()["size"] == len(data) and r1.headers["location"].endswith(r1.json()["sha256"])
         r2 = c.post("/v1/assets", files={"file": ("other-name.bary", data)})
@@ -168,8 +172,17 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
         spec = c.get("/openapi.json").json()
         assert spec["openapi"].startswith("3.1")
         ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
-        assert {"upload_asset", "create_job", "get_job", "list_jobs", "cancel_job", "retry_job",
-                "download_artifact", "get_artifact_validation", "get_artifact_stats"} <= ops  # fmt: skip
+        assert {
+            "upload_asset",
+            "create_job",
+            "get_job",
+            "list_jobs",
+            "cancel_job",
+            "retry_job",
+            "download_artifact",
+            "get_artifact_validation",
+            "get_artifact_stats",
+        } <= ops
         assert c.get("/nope").headers["content-type"] == PROBLEM
 
 
@@ -230,15 +243,35 @@ def test_auth_scopes(tmp_path: Path) -> None:
 def test_serve_refuses_an_open_non_loopback_address(tmp_path: Path) -> None:
     env = dict(os.environ, MICROBAKE_DATA_DIR=str(tmp_path))
     env.pop("MICROBAKE_TOKENS", None)
-    r = subprocess.run([str(Path(os.sys.executable).parent / "microbake"), "serve", "--host", "0.0.0.0", "--port", "0"],
-                       env=env, capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [str(Path(os.sys.executable).parent / "microbake"), "serve", "--host", "0.0.0.0", "--port", "0"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "no tokens configured" in r.stderr
 
 
 def test_schemathesis_finds_no_server_error(svc: Service) -> None:
     exe = Path(os.sys.executable).parent / "schemathesis"
-    r = subprocess.run([str(exe), "run", f"{svc.url}/openapi.json", "--checks", "not_a_server_error",
-                        "--max-examples", "15", "--request-timeout", "20", "--exclude-operation-id", "metrics"],
-                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    r = subprocess.run(
+        [
+            str(exe),
+            "run",
+            f"{svc.url}/openapi.json",
+            "--checks",
+            "not_a_server_error",
+            "--max-examples",
+            "15",
+            "--request-timeout",
+            "20",
+            "--exclude-operation-id",
+            "metrics",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     _ = httpx

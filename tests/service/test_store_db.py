@@ -1,0 +1,156 @@
+"""The content-addressed store (filesystem and S3 against a real moto server), garbage
+collection, and the migrations on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import hashlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from microbake.service import gc
+from microbake.service.db import Artifact, Asset, Database, Job, utcnow
+from microbake.service.store import FileStore, IntegrityError, S3Store, TooLarge, spool
+
+from .conftest import free_port
+
+
+async def _chunks(data: bytes, size: int = 7):
+    for i in range(0, len(data), size):
+        yield data[i : i + size]
+
+
+def test_spool_hashes_while_streaming_and_enforces_the_limit(tmp_path: Path) -> None:
+    data = os.urandom(1000)
+    path, sha, size = asyncio.run(spool(_chunks(data), tmp_path, limit=1000))
+    assert sha == hashlib.sha256(data).hexdigest() and size == 1000 and path.read_bytes() == data
+    with pytest.raises(TooLarge):
+        asyncio.run(spool(_chunks(data), tmp_path, limit=999))
+    assert [p for p in tmp_path.iterdir() if p != path] == []  # the partial file is gone
+
+
+def test_file_store_is_atomic_and_verified(tmp_path: Path) -> None:
+    st = FileStore(tmp_path / "blobs")
+    sha = st.put_bytes(b"hello")
+    assert sha == hashlib.sha256(b"hello").hexdigest() and st.exists(sha) and st.get_bytes(sha) == b"hello"
+    assert st.put_bytes(b"hello") == sha and [s for s, _ in st.list()] == [sha]
+    assert not any((tmp_path / "blobs" / ".tmp").iterdir())
+    st.path(sha).write_bytes(b"HELLO")  # bit rot
+    with pytest.raises(IntegrityError):
+        st.get_bytes(sha)
+    with pytest.raises(IntegrityError):
+        b"".join(st.open_chunks(sha))
+    with pytest.raises(ValueError):
+        st.path("../../etc/passwd")
+
+
+@pytest.fixture(scope="module")
+def moto_url(tmp_path_factory: pytest.TempPathFactory):
+    port = free_port()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "moto.server", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    for _ in range(200):
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    p.terminate()
+    p.wait(timeout=10)
+
+
+def test_s3_store_against_moto(tmp_path: Path, moto_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import boto3
+
+    for k, v in {
+        "AWS_ACCESS_KEY_ID": "test",
+        "AWS_SECRET_ACCESS_KEY": "test",
+        "AWS_DEFAULT_REGION": "us-east-1",
+    }.items():
+        monkeypatch.setenv(k, v)
+    boto3.client("s3", endpoint_url=moto_url).create_bucket(Bucket="microbake-test")
+    st = S3Store("microbake-test", endpoint_url=moto_url, prefix="blobs/", tmp=tmp_path / "tmp")
+    st.ping()
+    data = os.urandom(3 * 1024 * 1024 + 5)
+    path, sha, _ = asyncio.run(spool(_chunks(data, 65536), tmp_path / "tmp", limit=1 << 30))
+    st.put_file(path, sha)
+    assert not path.exists() and st.exists(sha) and st.size(sha) == len(data)
+    assert b"".join(st.open_chunks(sha)) == data
+    assert [s for s, _ in st.list()] == [sha]
+    st.s3.put_object(Bucket="microbake-test", Key=f"blobs/{sha}", Body=b"tampered")
+    with pytest.raises(IntegrityError):
+        st.get_bytes(sha)
+    st.delete(sha)
+    assert not st.exists(sha)
+
+
+def test_gc_removes_only_unreferenced_old_blobs(tmp_path: Path) -> None:
+    db = Database(f"sqlite:///{tmp_path / 'm.db'}")
+    db.migrate()
+    st = FileStore(tmp_path / "blobs")
+    keep_asset, old_asset, orphan, art = (st.put_bytes(x) for x in (b"in-use", b"old upload", b"orphan", b"artifact"))
+    long_ago = utcnow() - dt.timedelta(days=30)
+    with db.session() as s:
+        s.add(Asset(sha256=keep_asset, size=6, media_type="x", filename="a", last_used_at=long_ago))
+        s.add(Asset(sha256=old_asset, size=10, media_type="x", filename="b", last_used_at=long_ago))
+        s.add(
+            Job(
+                id="j1",
+                kind="validate",
+                status="succeeded",
+                inputs={"bary": keep_asset},
+                params={},
+                cache_key="k",
+                progress=1,
+                stage="done",
+                attempts=1,
+                finished_at=utcnow(),
+            )
+        )
+        s.flush()
+        s.add(Artifact(sha256=art, size=8, media_type="x", name="o", job_id="j1"))
+    old = time.time() - 40 * 86400
+    for sha in (keep_asset, old_asset, orphan, art):
+        os.utime(st.path(sha), (old, old))
+    fresh = st.put_bytes(b"just written, no record yet")
+    report = gc.collect(db, st, retention_seconds=7 * 86400)
+    assert report == {"jobs_removed": 0, "assets_removed": 1, "blobs_removed": 2}
+    assert st.exists(keep_asset) and st.exists(art) and st.exists(fresh)
+    assert not st.exists(old_asset) and not st.exists(orphan)
+
+
+def _postgres_url() -> str | None:
+    try:
+        socket.create_connection(("127.0.0.1", 5432), timeout=0.5).close()
+    except OSError:
+        return None
+    return "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_migrations_and_models(tmp_path: Path, backend: str) -> None:
+    url = f"sqlite:///{tmp_path / 'm.db'}" if backend == "sqlite" else _postgres_url()
+    if url is None:
+        pytest.skip("no PostgreSQL on 127.0.0.1:5432 on this machine")
+    db = Database(url)
+    if backend == "postgresql":
+        from sqlalchemy import text
+
+        with db.engine.begin() as c:
+            c.execute(text("DROP TABLE IF EXISTS artifacts, jobs, assets, alembic_version CASCADE"))
+    db.migrate()
+    db.migrate()  # idempotent
+    with db.session() as s:
+        s.add(Asset(sha256="a" * 64, size=5_000_000_000, media_type="x", filename="big"))
+    with db.session() as s:
+        assert s.get(Asset, "a" * 64).size == 5_000_000_000
+    db.ping()

@@ -1,3 +1,4 @@
-"""The wire contract of Microbake: models, the Python client and the ``microbake`` CLI."""
+"""The wire contract of Microbake: models (:mod:`microbake.api.models`), the Python client
+(:mod:`microbake.api.client`) and the ``microbake`` CLI (:mod:`microbake.api.cli`)."""
 
-__all__: list[str] = []
+__all__ = ["cli", "client", "models"]

@@ -143,6 +143,7 @@ class Job(BaseModel):
     created_at: dt.datetime
     started_at: dt.datetime | None = None
     finished_at: dt.datetime | None = None
+    bake_seconds: float | None = Field(None, description="Time the worker spent in the baker or codec")
     manifest: list[ManifestEntry] = Field(default_factory=list)
     stats: dict[str, Any] | None = None
     validation: dict[str, Any] | None = None

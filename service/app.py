@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 from collections.abc import AsyncIterator
 from typing import Any
 
@@ -52,9 +53,17 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     stop = threading.Event()
 
     def reaper() -> None:
+        """Re-queues jobs whose worker went silent; about once an hour, collects garbage."""
+        from microbake.service.gc import collect
+
+        last_gc = 0.0
         while not stop.wait(settings.reaper_interval):
             with contextlib.suppress(Exception):
                 reap(settings, db, enqueue)
+            if time.monotonic() - last_gc > settings.gc_interval:
+                last_gc = time.monotonic()
+                with contextlib.suppress(Exception):
+                    collect(db, store, settings.gc_retention_seconds)
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:

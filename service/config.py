@@ -41,6 +41,7 @@ class Settings:
     stale_after: float  # a running job without a heartbeat this long is re-queued
     max_attempts: int
     gc_retention_seconds: int
+    gc_interval: float
     worker_concurrency: int
     bake_threads: int
 
@@ -106,6 +107,7 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         stale_after=float(get("stale_after", 30.0)),
         max_attempts=int(get("max_attempts", 3)),
         gc_retention_seconds=int(get("gc_retention_seconds", 7 * 24 * 3600)),
+        gc_interval=float(get("gc_interval", 3600.0)),
         worker_concurrency=int(get("worker_concurrency", 1)),
         bake_threads=int(get("bake_threads", 1)),
     )

@@ -102,4 +102,13 @@ def test_namespaced_import_names() -> None:
     import microbake.worker
 
     assert microbake.api.cli.app.info.name == "microbake"
-    assert microbake.service.__all__ == [] and microbake.worker.__all__ == []  # reserved for issue 5
+    import importlib
+
+    assert microbake.service.__all__ == ["app", "config", "db", "gc", "store"]
+    assert microbake.worker.__all__ == ["celery_app", "pipeline", "runner"]
+    for pkg in ("service", "worker"):
+        for name in getattr(microbake, pkg).__all__:
+            importlib.import_module(f"microbake.{pkg}.{name}")
+    import microbake.api.models as models
+
+    assert {"Asset", "Job", "JobCreate", "JobList", "Problem", "normalise_params"} <= set(models.__all__)

@@ -37,6 +37,7 @@ def to_model(row: JobRow, cached: bool = False) -> Job:
             "stage": row.stage, "inputs": row.inputs, "params": row.params, "attempts": row.attempts,
             "worker": row.worker, "created_at": _aware(row.created_at), "started_at": _aware(row.started_at),
             "finished_at": _aware(row.finished_at), "manifest": row.manifest or [], "stats": row.stats,
+            "bake_seconds": row.bake_seconds,
             "validation": row.validation, "error": row.error,
         }
     )  # fmt: skip

@@ -275,3 +275,18 @@ def test_schemathesis_finds_no_server_error(svc: Service) -> None:
     )
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     _ = httpx
+
+
+def test_python_client(svc: Service) -> None:
+    from microbake.api.client import ApiProblem, Client
+
+    bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+    with Client(svc.url) as mb:
+        asset = mb.upload(bary_file)
+        job = mb.wait(mb.submit("validate", {"bary": asset.sha256}, {"strict": False}).id)
+        assert job.status == "succeeded" and job.validation and job.validation["passed"]
+        assert b"passed" in mb.artifact(job.manifest[0].sha256)
+        assert mb.jobs(kind="validate").total >= 1
+        with pytest.raises(ApiProblem) as e:
+            mb.job("no-such-job")
+        assert e.value.problem.status == 404

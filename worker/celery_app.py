@@ -33,6 +33,7 @@ def make_celery(settings: Settings) -> Celery:
             data_folder_out=str(folder / "queue"),
             processed_folder=str(folder / "processed"),
             store_processed=False,
+            polling_interval=0.02,  # the transport polls the folder (default 1 s: a second per job)
         )
     app.conf.update(
         broker_transport_options=transport,

@@ -290,3 +290,98 @@ def test_python_client(svc: Service) -> None:
         with pytest.raises(ApiProblem) as e:
             mb.job("no-such-job")
         assert e.value.problem.status == 404
+
+
+def test_gltf_with_files_map_and_glb_inputs(svc: Service, tmp_path: Path) -> None:
+    from .conftest import GVF_DIR
+
+    with svc.client() as c:
+        gltf = upload(c, GVF_DIR / "GlassVaseFlowers.gltf")["sha256"]
+        doc = json.loads((GVF_DIR / "GlassVaseFlowers.gltf").read_text())
+        uris = [b["uri"] for b in doc["buffers"]] + [i["uri"] for i in doc["images"]]
+        files = {u: upload(c, GVF_DIR / u)["sha256"] for u in uris}
+        r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": gltf, "files": files}, "params": {"level": 3}})
+        done = wait_job(c, r.json()["id"])
+        assert done["status"] == "succeeded", done
+        glb = next(m for m in done["manifest"] if m["name"].endswith(".omm.glb"))
+        data = c.get(f"/v1/artifacts/{glb['sha256']}").content
+        (tmp_path / "in.glb").write_bytes(data)
+        # the baked .glb as the input of another job: baked again, the same states
+        sha = upload(c, tmp_path / "in.glb")["sha256"]
+        again = wait_job(
+            c, c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": sha}, "params": {"level": 3}}).json()["id"]
+        )
+        assert again["status"] == "succeeded"
+        b1 = next(m for m in done["manifest"] if m["name"].endswith(".bary"))
+        b2 = next(m for m in again["manifest"] if m["name"].endswith(".bary"))
+        assert b1["sha256"] == b2["sha256"]  # deterministic bytes, content-addressed
+
+
+def test_soft_time_limit_fails_the_job(tmp_path: Path, slow_obj: tuple[Path, Path]) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_JOB_TIME_LIMIT": "30", "MICROBAKE_JOB_SOFT_TIME_LIMIT": "1"})
+    try:
+        obj, png = slow_obj
+        with s.client() as c:
+            mesh, tex = upload(c, obj)["sha256"], upload(c, png)["sha256"]
+            r = c.post(
+                "/v1/jobs", json={"kind": "omm", "inputs": {"mesh": mesh, "texture": tex}, "params": {"level": 12}}
+            )
+            done = wait_job(c, r.json()["id"], timeout=120)
+        assert done["status"] == "failed" and done["error"]["status"] == 504
+        assert "time limit" in done["error"]["detail"]
+    finally:
+        s.stop()
+
+
+def test_s3_store_end_to_end(tmp_path: Path) -> None:
+    import socket as so
+    import sys
+
+    import boto3
+
+    from .conftest import free_port
+
+    port = free_port()
+    moto = subprocess.Popen(
+        [sys.executable, "-m", "moto.server", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+        for _ in range(200):
+            try:
+                so.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        creds = {"AWS_ACCESS_KEY_ID": "test", "AWS_SECRET_ACCESS_KEY": "test", "AWS_DEFAULT_REGION": "us-east-1"}
+        url = f"http://127.0.0.1:{port}"
+        boto3.client(
+            "s3",
+            endpoint_url=url,
+            **{k.lower().replace("aws_default_region", "region_name"): v for k, v in creds.items()},
+        ).create_bucket(Bucket="microbake-e2e")
+        s = Service(
+            tmp_path,
+            env={
+                **creds,
+                "MICROBAKE_STORE": "s3",
+                "MICROBAKE_S3_BUCKET": "microbake-e2e",
+                "MICROBAKE_S3_ENDPOINT_URL": url,
+            },
+        )
+        try:
+            bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+            with s.client() as c:
+                assert c.get("/readyz").json()["checks"]["store"] == "ok"
+                sha = upload(c, bary_file)["sha256"]
+                assert c.get(f"/v1/assets/{sha}").content == bary_file.read_bytes()
+                done = wait_job(c, c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}}).json()["id"])
+                assert done["status"] == "succeeded", done
+            keys = boto3.client(
+                "s3", endpoint_url=url, aws_access_key_id="test", aws_secret_access_key="test", region_name="us-east-1"
+            ).list_objects_v2(Bucket="microbake-e2e")["Contents"]
+            assert f"blobs/{sha}" in {k["Key"] for k in keys} and not (tmp_path / "data" / "blobs").exists()
+        finally:
+            s.stop()
+    finally:
+        moto.terminate()
+        moto.wait(timeout=10)

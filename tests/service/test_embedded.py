@@ -253,7 +253,7 @@ def test_serve_refuses_an_open_non_loopback_address(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no tokens configured" in r.stderr
 
 
-def test_schemathesis_finds_no_server_error(svc: Service) -> None:
+def test_schemathesis_no_server_error_and_responses_match_the_schema(svc: Service) -> None:
     exe = Path(os.sys.executable).parent / "schemathesis"
     r = subprocess.run(
         [
@@ -261,7 +261,7 @@ def test_schemathesis_finds_no_server_error(svc: Service) -> None:
             "run",
             f"{svc.url}/openapi.json",
             "--checks",
-            "not_a_server_error",
+            "not_a_server_error,response_schema_conformance",
             "--max-examples",
             "15",
             "--request-timeout",

@@ -127,6 +127,23 @@ def main() -> None:
         asset_row[f"bake_{threads}t_s"] = t
     asset_row["two_thread_scaling"] = asset_row["bake_1t_s"] / asset_row["bake_2t_s"]
     rows.append(asset_row)
+    # the same bake without the loading (glTF parse, PNG decode): what the baker scales
+    p = a.primitives[0]
+    only: dict[str, Any] = {
+        "case": "GlassVaseFlowers --auto, bake only",
+        "level": "auto",
+        "format": 4,
+        "triangles": len(p.indices),
+        "known_coverage": asset_row["known_coverage"],
+    }
+    for threads in (1, 2):
+        t, _ = timed(
+            lambda th=threads: omm.bake(p.indices, p.uvs, gvf.alpha, level=p.bake.levels, compare="ge", threads=th),
+            args.repeat,
+        )
+        only[f"bake_{threads}t_s"] = t
+    only["two_thread_scaling"] = only["bake_1t_s"] / only["bake_2t_s"]
+    rows.append(only)
     for r in rows:
         base = (
             f"  brute force {r['brute_force_1t_s']:.3f} s ({r['speedup_vs_brute_force']:.0f}x)"

@@ -41,6 +41,16 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     def enqueue(job_id: str) -> None:
         celery.send_task(TASK_NAME, args=[job_id])
 
+    def queue_depth() -> int:
+        """Messages waiting in the broker's queue (an undeclared Redis queue is empty)."""
+        with celery.connection_for_write() as conn:
+            try:
+                return int(conn.default_channel.queue_declare(queue="microbake", passive=True).message_count)
+            except Exception:
+                if settings.embedded_broker:
+                    raise
+                return 0
+
     def broker_ping() -> None:
         if settings.embedded_broker:
             folder = settings.broker_folder() / "queue"
@@ -59,7 +69,7 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
         last_gc = 0.0
         while not stop.wait(settings.reaper_interval):
             with contextlib.suppress(Exception):
-                reap(settings, db, enqueue)
+                reap(settings, db, enqueue, queue_depth)
             if time.monotonic() - last_gc > settings.gc_interval:
                 last_gc = time.monotonic()
                 with contextlib.suppress(Exception):
@@ -86,6 +96,7 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     state: Any = app.state
     state.settings, state.db, state.store, state.celery = settings, db, store, celery
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
+    state.queue_depth = queue_depth
     install_handlers(app)
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)

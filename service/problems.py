@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -9,8 +10,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-__all__ = ["ApiError", "install_handlers", "problem_response"]
+__all__ = ["ApiError", "content_disposition", "install_handlers", "problem_response"]
 
+log = logging.getLogger("microbake.service")
 MEDIA = "application/problem+json"
 TITLES = {
     400: "Bad request",
@@ -95,4 +97,13 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, e: Exception) -> JSONResponse:
+        log.error("%s %s failed", request.method, request.url.path, exc_info=e)
         return problem_response(500, f"unexpected {type(e).__name__}; see the server log", instance=request.url.path)
+
+
+def content_disposition(filename: str) -> str:
+    """An attachment header for any file name: an ASCII fallback and the RFC 5987 UTF-8 form."""
+    from urllib.parse import quote
+
+    ascii_name = "".join(c if 32 <= ord(c) < 127 and c not in '"\\' else "_" for c in filename) or "download"
+    return f"attachment; filename=\"{ascii_name}\"; filename*=UTF-8''{quote(filename, safe='')}"

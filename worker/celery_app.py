@@ -22,7 +22,13 @@ TASK_NAME = "microbake.run_job"
 
 
 def make_celery(settings: Settings) -> Celery:
-    app = Celery("microbake", broker=settings.broker_url, set_as_current=False)
+    broker = settings.broker_url
+    if settings.embedded_broker:
+        from microbake.worker.fs_transport import SCHEME, register
+
+        register()  # kombu's filesystem transport, with atomic message files
+        broker = f"{SCHEME}://"
+    app = Celery("microbake", broker=broker, set_as_current=False)
     transport: dict[str, Any] = {"visibility_timeout": settings.job_time_limit + 600}
     if settings.embedded_broker:
         folder = settings.broker_folder()

@@ -55,7 +55,9 @@ class Supervisor:
             started = time.monotonic()
             self.proc = subprocess.Popen(self.cmd, env=self.env, preexec_fn=_die_with_parent)
             code = self.proc.wait()
-            if self.stopping.is_set():
+            # a worker asked to stop (SIGTERM/SIGINT, e.g. to the whole process group) is not
+            # restarted; a crash or a kill is
+            if self.stopping.is_set() or code in (0, -signal.SIGTERM, -signal.SIGINT):
                 return
             typer.echo(f"microbake: worker exited ({code}); restarting", err=True)
             delay = 0.5 if time.monotonic() - started > 30 else min(10.0, delay * 2)

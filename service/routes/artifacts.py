@@ -10,7 +10,7 @@ from fastapi.responses import StreamingResponse
 
 from microbake.service.auth import require
 from microbake.service.db import Artifact
-from microbake.service.problems import ApiError
+from microbake.service.problems import ApiError, content_disposition
 
 router = APIRouter(prefix="/v1/artifacts", tags=["artifacts"], dependencies=[Depends(require("read"))])
 _SHA = re.compile(r"^[0-9a-f]{64}$")
@@ -40,7 +40,7 @@ def download_artifact(request: Request, sha256: str) -> StreamingResponse:
         headers={
             "Content-Length": str(row.size),
             "ETag": f'"{sha256}"',
-            "Content-Disposition": f'attachment; filename="{row.name}"',
+            "Content-Disposition": content_disposition(row.name),
         },
     )
 

@@ -14,7 +14,7 @@ from microbake.api.models import Asset
 from microbake.service.auth import require
 from microbake.service.db import Asset as AssetRow
 from microbake.service.db import utcnow
-from microbake.service.problems import ApiError
+from microbake.service.problems import ApiError, content_disposition
 from microbake.service.store import TooLarge, spool
 from microbake.worker.pipeline import media_type_for
 
@@ -145,7 +145,7 @@ def download_asset(request: Request, sha256: str) -> StreamingResponse:
         headers={
             "Content-Length": str(row.size),
             "ETag": f'"{sha256}"',
-            "Content-Disposition": f'attachment; filename="{row.filename}"',
+            "Content-Disposition": content_disposition(row.filename),
         },
     )
 

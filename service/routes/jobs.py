@@ -116,7 +116,7 @@ def create_job(
         stage="queued",
         attempts=0,
         created_at=utcnow(),
-        heartbeat_at=None,
+        heartbeat_at=utcnow(),  # when it was sent (see the reaper)
     )
     try:
         with db.session() as s:
@@ -218,6 +218,6 @@ def retry_job(request: Request, job_id: str) -> Job:
         if row.status not in ("failed", "canceled"):
             raise ApiError(409, f"job {job_id} is {row.status}; only failed or canceled jobs are retried")
         row.status, row.stage, row.progress, row.error = "queued", "queued for retry", 0.0, None
-        row.finished_at, row.worker, row.attempts = None, None, 0
+        row.finished_at, row.worker, row.attempts, row.heartbeat_at = None, None, 0, utcnow()
     request.app.state.enqueue(job_id)
     return to_model(_get(request, job_id))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -51,11 +52,12 @@ class Proc:
     def stop(self, sig: int = signal.SIGTERM) -> None:
         if self.p.poll() is None:
             os.killpg(self.p.pid, sig)
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 self.p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.p.pid, signal.SIGKILL)
-                self.p.wait()
+        # whatever of the group is left (a worker still shutting down) goes too
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.p.pid, signal.SIGKILL)
+        self.p.wait()
         self.f.close()
 
     def output(self) -> str:

@@ -154,3 +154,33 @@ def test_migrations_and_models(tmp_path: Path, backend: str) -> None:
     with db.session() as s:
         assert s.get(Asset, "a" * 64).size == 5_000_000_000
     db.ping()
+
+
+def test_reaper_resends_lost_messages_and_requeues_silent_workers(tmp_path: Path) -> None:
+    from microbake.service.config import load_settings
+    from microbake.worker.runner import reap
+
+    settings = load_settings(env={"MICROBAKE_DATA_DIR": str(tmp_path), "MICROBAKE_STALE_AFTER": "5",
+                                  "MICROBAKE_MAX_ATTEMPTS": "2"})  # fmt: skip
+    db = Database(settings.database_url)
+    db.migrate()
+    old, now = utcnow() - dt.timedelta(seconds=60), utcnow()
+    base = {"kind": "validate", "inputs": {}, "params": {}, "cache_key": "k", "progress": 0, "stage": "s"}
+    with db.session() as s:
+        s.add(Job(id="lost", status="queued", attempts=0, heartbeat_at=old, **base))
+        s.add(Job(id="waiting", status="queued", attempts=0, heartbeat_at=now, **base))
+        s.add(Job(id="silent", status="running", attempts=1, heartbeat_at=old, worker="w:1", **base))
+        s.add(Job(id="alive", status="running", attempts=1, heartbeat_at=now, worker="w:2", **base))
+        s.add(Job(id="hopeless", status="running", attempts=2, heartbeat_at=old, worker="w:3", **base))
+    sent: list[str] = []
+    assert reap(settings, db, sent.append, queue_depth=lambda: 3) == ["silent"]  # the broker still holds messages
+    assert sent == ["silent"]
+    with db.session() as s:
+        assert s.get(Job, "silent").status == "queued" and s.get(Job, "alive").status == "running"
+        assert s.get(Job, "hopeless").status == "failed" and "gave" not in s.get(Job, "hopeless").error["detail"]
+        s.get(Job, "silent").heartbeat_at = old
+    sent.clear()
+    assert sorted(reap(settings, db, sent.append, queue_depth=lambda: 0)) == ["lost", "silent"]
+    assert sorted(sent) == ["lost", "silent"]
+    with db.session() as s:
+        assert "lost its message" in s.get(Job, "lost").stage and s.get(Job, "waiting").stage == "s"

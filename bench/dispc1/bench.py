@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,9 @@ import numpy as np
 from microbake import dispc1, grid
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+from common import timed  # noqa: E402
 
 
 def quad_grid(n: int) -> np.ndarray:
@@ -56,15 +58,6 @@ def values_for(indices: np.ndarray, n: int, level: int, kind: str) -> np.ndarray
     else:
         v = ((ipos[..., 0] * 73856093) ^ (ipos[..., 1] * 19349663)) % 2048
     return np.clip(np.rint(v), 0, 2047).astype(np.uint16).reshape(-1)
-
-
-def timed(fn: Any, repeat: int) -> tuple[float, Any]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def run_case(n: int, level: int, kind: str, repeat: int) -> dict[str, Any]:

@@ -15,7 +15,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench import quad_grid, timed, values_for
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from common import timed
+
+from bench import quad_grid, values_for
 from microbake import dispc1
 
 CASES = [(96, 4, "smooth"), (32, 4, "smooth"), (32, 5, "smooth"), (32, 5, "detail"), (96, 5, "detail")]

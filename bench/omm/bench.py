@@ -26,20 +26,14 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from common import timed  # noqa: E402
 
 from microbake import omm, omm_assets  # noqa: E402
 from tests.native.omm_vectors import load_case, micro_uvs  # noqa: E402
 
 GVF = ROOT.parent / "shared" / "assets" / "omm" / "GlassVaseFlowers" / "glTF" / "GlassVaseFlowers.gltf"
-
-
-def timed(fn: Any, repeat: int) -> tuple[float, Any]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def brute_force(uvs: np.ndarray, tri: np.ndarray, alpha: np.ndarray, level: int) -> float:

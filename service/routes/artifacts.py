@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 from fastapi import APIRouter, Depends, Request
@@ -10,20 +9,14 @@ from fastapi.responses import StreamingResponse
 
 from microbake.service.auth import require
 from microbake.service.db import Artifact
-from microbake.service.problems import ApiError, content_disposition
+from microbake.service.problems import ApiError
+from microbake.service.routes._blobs import blob_response, lookup
 
 router = APIRouter(prefix="/v1/artifacts", tags=["artifacts"], dependencies=[Depends(require("read"))])
-_SHA = re.compile(r"^[0-9a-f]{64}$")
 
 
 def _lookup(request: Request, sha256: str) -> Artifact:
-    if not _SHA.match(sha256):
-        raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
-    with request.app.state.db.session() as s:
-        row: Artifact | None = s.get(Artifact, sha256)
-    if row is None:
-        raise ApiError(404, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
-    return row
+    return lookup(request, Artifact, sha256, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
 
 
 @router.get(
@@ -34,15 +27,7 @@ def _lookup(request: Request, sha256: str) -> Artifact:
 )
 def download_artifact(request: Request, sha256: str) -> StreamingResponse:
     row = _lookup(request, sha256)
-    return StreamingResponse(
-        request.app.state.store.open_chunks(sha256),
-        media_type=row.media_type,
-        headers={
-            "Content-Length": str(row.size),
-            "ETag": f'"{sha256}"',
-            "Content-Disposition": content_disposition(row.name),
-        },
-    )
+    return blob_response(request, sha256, row.media_type, row.size, row.name)
 
 
 @router.get("/{sha256}/validation", operation_id="get_artifact_validation", responses={404: {"description": "Unknown"}})

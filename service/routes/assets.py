@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from collections.abc import AsyncIterator
 from pathlib import PurePosixPath
 from typing import Annotated
@@ -14,12 +13,12 @@ from microbake.api.models import Asset
 from microbake.service.auth import require
 from microbake.service.db import Asset as AssetRow
 from microbake.service.db import utcnow
-from microbake.service.problems import ApiError, content_disposition
+from microbake.service.problems import ApiError
+from microbake.service.routes._blobs import blob_response, lookup
 from microbake.service.store import TooLarge, spool
 from microbake.worker.pipeline import media_type_for
 
 router = APIRouter(prefix="/v1/assets", tags=["assets"])
-_SHA = re.compile(r"^[0-9a-f]{64}$")
 
 
 def _record(a: AssetRow) -> Asset:
@@ -121,13 +120,7 @@ async def upload_asset(
 
 
 def _lookup(request: Request, sha256: str) -> AssetRow:
-    if not _SHA.match(sha256):
-        raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
-    with request.app.state.db.session() as s:
-        row: AssetRow | None = s.get(AssetRow, sha256)
-    if row is None:
-        raise ApiError(404, f"no asset {sha256}; upload it with POST /v1/assets")
-    return row
+    return lookup(request, AssetRow, sha256, f"no asset {sha256}; upload it with POST /v1/assets")
 
 
 @router.get(
@@ -139,15 +132,7 @@ def _lookup(request: Request, sha256: str) -> AssetRow:
 )
 def download_asset(request: Request, sha256: str) -> StreamingResponse:
     row = _lookup(request, sha256)
-    return StreamingResponse(
-        request.app.state.store.open_chunks(sha256),
-        media_type=row.media_type,
-        headers={
-            "Content-Length": str(row.size),
-            "ETag": f'"{sha256}"',
-            "Content-Disposition": content_disposition(row.filename),
-        },
-    )
+    return blob_response(request, sha256, row.media_type, row.size, row.filename)
 
 
 @router.head("/{sha256}", operation_id="head_asset", dependencies=[Depends(require("read"))])

@@ -163,3 +163,40 @@ def upload(c: httpx.Client, path: Path) -> dict:
         r = c.post("/v1/assets", files={"file": (path.name, f)})
     assert r.status_code in (200, 201), r.text
     return r.json()
+
+
+def kill_mid_bake(c: httpx.Client, inputs: dict, params: dict) -> None:
+    """Submits a slow bake, SIGKILLs the process running it mid-bake, and checks that the
+    job still succeeds, once (a late duplicate delivery changes nothing)."""
+    job_id = c.post("/v1/jobs", json={"kind": "omm", "inputs": inputs, "params": params}).json()["id"]
+    end = time.monotonic() + 60
+    while time.monotonic() < end:
+        j = c.get(f"/v1/jobs/{job_id}").json()
+        if j["status"] == "running" and j["stage"].startswith("baking"):
+            break
+        time.sleep(0.05)
+    assert j["status"] == "running", j
+    os.kill(int(j["worker"].rsplit(":", 1)[1]), signal.SIGKILL)  # the process running the bake
+    done = wait_job(c, job_id, timeout=180)
+    assert done["status"] == "succeeded" and done["attempts"] >= 2, done
+    time.sleep(3)
+    later = c.get(f"/v1/jobs/{job_id}").json()
+    assert later["status"] == "succeeded" and later["finished_at"] == done["finished_at"]
+
+
+@pytest.fixture(scope="session")
+def moto_url() -> Iterator[str]:
+    """A real moto S3 server on a free port."""
+    port = free_port()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "moto.server", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    for _ in range(200):
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    p.terminate()
+    p.wait(timeout=10)

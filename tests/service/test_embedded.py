@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -16,7 +15,7 @@ import pytest
 
 from microbake import bary
 
-from .conftest import ROOT, SHARED, Service, upload, wait_job
+from .conftest import ROOT, SHARED, Service, kill_mid_bake, upload, wait_job
 
 PROBLEM = "application/problem+json"
 
@@ -187,27 +186,11 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
 
 
 def test_sigkill_of_the_worker_mid_bake(svc: Service, slow_obj: tuple[Path, Path]) -> None:
-    """The supervisor restarts the worker, the reaper re-queues the job: it succeeds, once."""
+    """The reaper re-queues the job of the killed process: it succeeds, once."""
     obj, png = slow_obj
     with svc.client() as c:
-        mesh, tex = upload(c, obj)["sha256"], upload(c, png)["sha256"]
-        r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": mesh, "texture": tex}, "params": {"level": 12}})
-        job_id = r.json()["id"]
-        end = time.monotonic() + 60
-        while time.monotonic() < end:
-            j = c.get(f"/v1/jobs/{job_id}").json()
-            if j["status"] == "running" and j["stage"].startswith("baking"):
-                break
-            time.sleep(0.05)
-        assert j["status"] == "running", j
-        os.kill(int(j["worker"].rsplit(":", 1)[1]), signal.SIGKILL)  # the process running the bake
-        done = wait_job(c, job_id, timeout=180)
-        assert done["status"] == "succeeded", done
-        assert done["attempts"] >= 2
-        first = done["finished_at"]
-        time.sleep(3)  # a late duplicate delivery changes nothing
-        later = c.get(f"/v1/jobs/{job_id}").json()
-        assert later["status"] == "succeeded" and later["finished_at"] == first
+        inputs = {"mesh": upload(c, obj)["sha256"], "texture": upload(c, png)["sha256"]}
+        kill_mid_bake(c, inputs, {"level": 12})
 
 
 def test_upload_limit(tmp_path: Path) -> None:
@@ -333,55 +316,32 @@ def test_soft_time_limit_fails_the_job(tmp_path: Path, slow_obj: tuple[Path, Pat
         s.stop()
 
 
-def test_s3_store_end_to_end(tmp_path: Path) -> None:
-    import socket as so
-    import sys
-
+def test_s3_store_end_to_end(tmp_path: Path, moto_url: str) -> None:
     import boto3
 
-    from .conftest import free_port
-
-    port = free_port()
-    moto = subprocess.Popen(
-        [sys.executable, "-m", "moto.server", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    creds = {"AWS_ACCESS_KEY_ID": "test", "AWS_SECRET_ACCESS_KEY": "test", "AWS_DEFAULT_REGION": "us-east-1"}
+    s3 = boto3.client(
+        "s3", endpoint_url=moto_url, aws_access_key_id="test", aws_secret_access_key="test", region_name="us-east-1"
+    )
+    s3.create_bucket(Bucket="microbake-e2e")
+    s = Service(
+        tmp_path,
+        env={
+            **creds,
+            "MICROBAKE_STORE": "s3",
+            "MICROBAKE_S3_BUCKET": "microbake-e2e",
+            "MICROBAKE_S3_ENDPOINT_URL": moto_url,
+        },
     )
     try:
-        for _ in range(200):
-            try:
-                so.create_connection(("127.0.0.1", port), timeout=0.2).close()
-                break
-            except OSError:
-                time.sleep(0.05)
-        creds = {"AWS_ACCESS_KEY_ID": "test", "AWS_SECRET_ACCESS_KEY": "test", "AWS_DEFAULT_REGION": "us-east-1"}
-        url = f"http://127.0.0.1:{port}"
-        boto3.client(
-            "s3",
-            endpoint_url=url,
-            **{k.lower().replace("aws_default_region", "region_name"): v for k, v in creds.items()},
-        ).create_bucket(Bucket="microbake-e2e")
-        s = Service(
-            tmp_path,
-            env={
-                **creds,
-                "MICROBAKE_STORE": "s3",
-                "MICROBAKE_S3_BUCKET": "microbake-e2e",
-                "MICROBAKE_S3_ENDPOINT_URL": url,
-            },
-        )
-        try:
-            bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
-            with s.client() as c:
-                assert c.get("/readyz").json()["checks"]["store"] == "ok"
-                sha = upload(c, bary_file)["sha256"]
-                assert c.get(f"/v1/assets/{sha}").content == bary_file.read_bytes()
-                done = wait_job(c, c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}}).json()["id"])
-                assert done["status"] == "succeeded", done
-            keys = boto3.client(
-                "s3", endpoint_url=url, aws_access_key_id="test", aws_secret_access_key="test", region_name="us-east-1"
-            ).list_objects_v2(Bucket="microbake-e2e")["Contents"]
-            assert f"blobs/{sha}" in {k["Key"] for k in keys} and not (tmp_path / "data" / "blobs").exists()
-        finally:
-            s.stop()
+        bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+        with s.client() as c:
+            assert c.get("/readyz").json()["checks"]["store"] == "ok"
+            sha = upload(c, bary_file)["sha256"]
+            assert c.get(f"/v1/assets/{sha}").content == bary_file.read_bytes()
+            done = wait_job(c, c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}}).json()["id"])
+            assert done["status"] == "succeeded", done
+        keys = {k["Key"] for k in s3.list_objects_v2(Bucket="microbake-e2e")["Contents"]}
+        assert f"blobs/{sha}" in keys and not (tmp_path / "data" / "blobs").exists()
     finally:
-        moto.terminate()
-        moto.wait(timeout=10)
+        s.stop()

@@ -3,14 +3,11 @@ processes (Celery prefork) bake; the README walkthrough, a worker killed mid-bak
 
 from __future__ import annotations
 
-import os
-import signal
-import time
 from pathlib import Path
 
 import pytest
 
-from .conftest import Service, upload, wait_job
+from .conftest import Service, kill_mid_bake, upload, wait_job
 from .test_embedded import check_walkthrough_outputs, run_walkthrough
 
 
@@ -49,22 +46,5 @@ def test_jobs_spread_over_both_workers(svc: Service, tmp_path: Path) -> None:
 def test_sigkill_of_a_worker_mid_bake(svc: Service, slow_obj: tuple[Path, Path]) -> None:
     obj, png = slow_obj
     with svc.client() as c:
-        mesh, tex = upload(c, obj)["sha256"], upload(c, png)["sha256"]
-        params = {"level": 12, "format": 2}  # not the embedded test's params: no cache hit
-        job_id = c.post(
-            "/v1/jobs", json={"kind": "omm", "inputs": {"mesh": mesh, "texture": tex}, "params": params}
-        ).json()["id"]
-        end = time.monotonic() + 60
-        while time.monotonic() < end:
-            j = c.get(f"/v1/jobs/{job_id}").json()
-            if j["status"] == "running" and j["stage"].startswith("baking"):
-                break
-            time.sleep(0.05)
-        assert j["status"] == "running", j
-        os.kill(int(j["worker"].rsplit(":", 1)[1]), signal.SIGKILL)
-        done = wait_job(c, job_id, timeout=180)
-        assert done["status"] == "succeeded" and done["attempts"] >= 2, done
-        first = done["finished_at"]
-        time.sleep(3)
-        later = c.get(f"/v1/jobs/{job_id}").json()
-        assert later["status"] == "succeeded" and later["finished_at"] == first
+        inputs = {"mesh": upload(c, obj)["sha256"], "texture": upload(c, png)["sha256"]}
+        kill_mid_bake(c, inputs, {"level": 12, "format": 2})  # not the embedded test's params: no cache hit

@@ -8,8 +8,6 @@ import datetime as dt
 import hashlib
 import os
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,8 +16,6 @@ import pytest
 from microbake.service import gc
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.store import FileStore, IntegrityError, S3Store, TooLarge, spool
-
-from .conftest import free_port
 
 
 async def _chunks(data: bytes, size: int = 7):
@@ -49,23 +45,6 @@ def test_file_store_is_atomic_and_verified(tmp_path: Path) -> None:
         b"".join(st.open_chunks(sha))
     with pytest.raises(ValueError):
         st.path("../../etc/passwd")
-
-
-@pytest.fixture(scope="module")
-def moto_url(tmp_path_factory: pytest.TempPathFactory):
-    port = free_port()
-    p = subprocess.Popen(
-        [sys.executable, "-m", "moto.server", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    for _ in range(200):
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            break
-        except OSError:
-            time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    p.terminate()
-    p.wait(timeout=10)
 
 
 def test_s3_store_against_moto(tmp_path: Path, moto_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -160,8 +139,9 @@ def test_reaper_resends_lost_messages_and_requeues_silent_workers(tmp_path: Path
     from microbake.service.config import load_settings
     from microbake.worker.runner import reap
 
-    settings = load_settings(env={"MICROBAKE_DATA_DIR": str(tmp_path), "MICROBAKE_STALE_AFTER": "5",
-                                  "MICROBAKE_MAX_ATTEMPTS": "2"})  # fmt: skip
+    settings = load_settings(
+        env={"MICROBAKE_DATA_DIR": str(tmp_path), "MICROBAKE_STALE_AFTER": "5", "MICROBAKE_MAX_ATTEMPTS": "2"}
+    )
     db = Database(settings.database_url)
     db.migrate()
     old, now = utcnow() - dt.timedelta(seconds=60), utcnow()

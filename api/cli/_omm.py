@@ -155,7 +155,7 @@ def _progress_bar() -> Any:
     bar = Progress(transient=True)
     state: dict[str, Any] = {}
 
-    def update(done: int, total: int, what: str) -> None:
+    def update(done: float, total: int, what: str) -> None:
         if "task" not in state:
             bar.start()
             state["task"] = bar.add_task("baking", total=max(total, 1))

@@ -623,7 +623,8 @@ NB_MODULE(_native, m) {
       "u"_a, "v"_a, "level"_a);
   m.def(
       "omm_bake",
-      [](U32 indices, F32 uvs, Bytes levels, const std::vector<Image2D>& images, const OmmOptions& options) {
+      [](U32 indices, F32 uvs, Bytes levels, const std::vector<Image2D>& images, const OmmOptions& options,
+         nb::object progress) {
         const size_t t = levels.shape(0);
         if (indices.shape(0) != 3 * t) throw nb::value_error("indices needs 3 entries per triangle");
         if (uvs.shape(0) % 2) throw nb::value_error("uvs holds (u, v) pairs");
@@ -640,7 +641,13 @@ NB_MODULE(_native, m) {
         std::unique_ptr<uint8_t[]> array(new uint8_t[std::max<uint64_t>(1, bound)]);
         std::unique_ptr<uint8_t[]> desc(new uint8_t[std::max<size_t>(1, 8 * t)]);
         RawArray<int32_t> index(t);
-        omm::BakeOutput out{array.get(), bound, desc.get(), index.data};
+        uint64_t* counter = nullptr;
+        if (!progress.is_none()) {
+          auto p = nb::cast<nb::ndarray<uint64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>>(progress);
+          if (p.shape(0) < 2) throw nb::value_error("progress is a uint64 array of two elements (done, total)");
+          counter = p.data();
+        }
+        omm::BakeOutput out{array.get(), bound, desc.get(), index.data, counter};
         omm::BakeResult r;
         {
           nb::gil_scoped_release release;
@@ -652,7 +659,7 @@ NB_MODULE(_native, m) {
                               index.release({t}), nb::make_tuple(r.states[0], r.states[1], r.states[2], r.states[3]),
                               r.nonfinite_triangles, r.bakes);
       },
-      "indices"_a, "uvs"_a, "levels"_a, "images"_a, "options"_a);
+      "indices"_a, "uvs"_a, "levels"_a, "images"_a, "options"_a, "progress"_a.none());
   m.def(
       "omm_alpha_ranges",
       [](F64 uv, const std::vector<Image2D>& images, const OmmOptions& options) {

@@ -692,6 +692,12 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     for (uint64_t n = 0; n < (uint64_t(1) << (2 * depth)); ++n) tasks.push_back({b, depth, n});
   }
   std::vector<std::array<uint64_t, 4>> counts(tasks.size(), {0, 0, 0, 0});
+  if (out.progress) {
+    uint64_t total = 0;
+    for (uint32_t b = 0; b < B; ++b) total += uint64_t(1) << (2 * in.levels[bake_tri[b]]);
+    std::atomic_ref<uint64_t>(out.progress[0]).store(0, std::memory_order_relaxed);
+    std::atomic_ref<uint64_t>(out.progress[1]).store(total, std::memory_order_relaxed);
+  }
   {
     workers.parallel_for(
         uint32_t(tasks.size()),
@@ -703,6 +709,9 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
             c[i] = {in.uvs[2 * size_t(in.indices[3 * t + i])], in.uvs[2 * size_t(in.indices[3 * t + i]) + 1]};
           TriangleBaker(textures, opt)
               .bake(c, in.levels[t], task.depth, task.index, scratch.data() + start[task.bake], counts[k].data());
+          if (out.progress)
+            std::atomic_ref<uint64_t>(*out.progress)
+                .fetch_add(counts[k][0] + counts[k][1] + counts[k][2] + counts[k][3], std::memory_order_relaxed);
         },
         1, 1);  // one task at a time: their costs differ by orders of magnitude
   }

@@ -101,3 +101,15 @@ def test_auto_levels_follow_texel_density():
     # 524288 texels / 2 -> 4^9 = 262144; 52.4 texels / 2 -> 4^3 = 64 >= 26.2
     assert lv.tolist() == [9, 3]
     assert omm.auto_levels(np.arange(6).reshape(2, 3), uvs, 1024, 1024, max_level=4).tolist() == [4, 3]
+
+
+def test_progress_reports_the_bakers_counters():
+    c = load_case("synth10k")
+    seen: list[tuple[int, int]] = []
+    b = omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2, progress=lambda d, t: seen.append((d, t)))
+    assert len(seen) >= 2, seen  # called while it runs, then at the end
+    total = seen[-1][1]
+    assert total == b.bakes * 4**7 and seen[-1][0] == total
+    assert all(0 <= d <= t == total for d, t in seen[1:]) and [d for d, _ in seen] == sorted(d for d, _ in seen)
+    plain = omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2)
+    assert plain.array == b.array

@@ -85,6 +85,10 @@ struct BakeOutput {
   uint64_t array_capacity = 0;
   uint8_t* descriptors = nullptr;  // 8 bytes per OMM: u32 offset, u16 level, u16 format; triangle_count records
   int32_t* indices = nullptr;      // per triangle: OMM index or special index
+  // Optional, two counters another thread may read for a progress bar (8-byte aligned):
+  // [0] micro-triangles baked so far, added atomically as each task ends; [1] the total of
+  // the distinct bakes, stored once they are known.
+  uint64_t* progress = nullptr;
 };
 
 enum class BakeStatus : uint32_t { Ok = 0, BadLevel = 1, BadIndex = 2, BadImage = 3, BufferTooSmall = 4 };

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -277,6 +278,7 @@ def bake(
     dedup: bool = True,
     max_array_bytes: int | None = None,
     threads: int = 1,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Bake:
     """Bakes one primitive.
 
@@ -322,7 +324,7 @@ def bake(
     idx32 = idx.astype(np.uint32)
     while True:
         try:
-            arr, desc, index, states, nonfinite, bakes = _native.omm_bake(idx32, uv, levels, images, opts)
+            arr, desc, index, states, nonfinite, bakes = _run_native(idx32, uv, levels, images, opts, progress)
         except ValueError as e:
             raise OmmError(str(e)) from None
         if max_array_bytes is None or len(arr) <= max_array_bytes:
@@ -341,6 +343,30 @@ def bake(
         nonfinite_triangles=int(nonfinite),
         bakes=int(bakes),
     )
+
+
+def _run_native(idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress: Any) -> Any:
+    """The native bake; with ``progress``, on a thread of its own (it releases the GIL) while
+    this one reports its counters."""
+    if progress is None:
+        return _native.omm_bake(idx, uv, levels, images, opts, None)
+    counter = np.zeros(2, np.uint64)
+    box: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            box["result"] = _native.omm_bake(idx, uv, levels, images, opts, counter)
+        except BaseException as e:  # handed to the caller's thread
+            box["error"] = e
+
+    worker = threading.Thread(target=run, name="omm-bake", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.1)
+        progress(int(counter[0]), int(counter[1]))
+    if "error" in box:
+        raise box["error"]
+    return box["result"]
 
 
 def alpha_ranges(

@@ -218,13 +218,14 @@ def bake_asset(
     special_indices: bool = True,
     dedup: bool = True,
     threads: int = 1,
-    progress: Callable[[int, int, str], None] | None = None,
+    progress: Callable[[float, int, str], None] | None = None,
 ) -> AssetBake:
     """Bakes every eligible primitive of a glTF/GLB, or an OBJ with ``texture``.
 
     ``level`` (default 4) or ``auto`` (from texel density, see :func:`omm.auto_levels`);
     ``cutoff`` / ``compare`` / ``filter`` / ``address`` override what the file says.
-    ``progress(done, total, what)`` is called around each primitive.
+    ``progress(done, total, what)``: ``done`` primitives of ``total`` (fractional while one
+    bakes, from the baker's own counters), ``what`` the primitive.
     """
     path = Path(mesh)
     if level is not None and not 0 <= level <= omm.MAX_LEVEL:
@@ -265,6 +266,7 @@ def bake_asset(
             compare=compare or "gt",
             filter=filter or "linear",
             address=address or "wrap",
+            progress=_within(progress, 0, 1, path.name),
             **common,
         )
         if progress:
@@ -374,6 +376,7 @@ def bake_asset(
             compare=cmp_,
             filter=filter or filt,
             address=address or (mode_u, mode_v),
+            progress=_within(progress, k, len(jobs), where),
             **common,
         )
         _nonfinite_warning(b, where, warnings)
@@ -397,6 +400,19 @@ def bake_asset(
     if progress:
         progress(len(jobs), len(jobs), "done")
     return AssetBake(path, "gltf", doc, baked, warnings)
+
+
+def _within(
+    progress: Callable[[float, int, str], None] | None, k: int, total: int, what: str
+) -> Callable[[int, int], None] | None:
+    """The baker's (done, total) micro-triangle counters as progress through primitive k."""
+    if progress is None:
+        return None
+
+    def report(done: int, of: int) -> None:
+        progress(k + done / max(of, 1), total, what)
+
+    return report
 
 
 def _nonfinite_warning(b: omm.Bake, where: str, warnings: list[str]) -> None:

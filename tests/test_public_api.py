@@ -73,7 +73,9 @@ def test_dispc1_and_dmm_public_api() -> None:
         "compress_mesh", "decode_block", "decode_triangle", "decompress_mesh", "encode_block", "encode_triangle",
         "parse_formats", "stats", "triangle_bytes",
     }  # fmt: skip
-    assert set(dmm.__all__) == {"DmmError", "compress_bary", "decompress_bary", "read_obj_triangles"}
+    assert set(dmm.__all__) == {
+        "DmmError", "compress_bary", "decompress_bary", "read_mesh_triangles", "read_obj_triangles",
+    }  # fmt: skip
     assert all(hasattr(dispc1, n) for n in dispc1.__all__) and all(hasattr(dmm, n) for n in dmm.__all__)
 
 

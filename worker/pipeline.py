@@ -186,10 +186,12 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
     data = files["bary"].read_bytes()
     mesh = None
     if "mesh" in files:
+        mesh_path = files["mesh"].with_name("mesh" + PurePosixPath(names["mesh"]).suffix.lower())
+        mesh_path.write_bytes(files["mesh"].read_bytes())  # the reader goes by the suffix
         try:
-            mesh = dmm.read_obj_triangles(str(files["mesh"]))
+            mesh = dmm.read_mesh_triangles(str(mesh_path))
         except (OSError, ValueError, IndexError) as e:
-            raise JobInputError(f"{names['mesh']}: not a usable OBJ ({e})") from None
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
     progress(0.1, "compressing")
     t0 = time.perf_counter()
     try:

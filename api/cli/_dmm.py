@@ -30,7 +30,8 @@ def compress_cmd(
         bool, typer.Option("--lossless-boundary", help="Mesh-boundary edges decode exactly (every vertex).")
     ] = False,
     mesh: Annotated[
-        Path | None, typer.Option("--mesh", help="OBJ with the triangles' vertex ids, if the .bary has none.")
+        Path | None,
+        typer.Option("--mesh", help="OBJ, glTF or GLB with the triangles (vertex ids), if the .bary has none."),
     ] = None,
     threads: Annotated[int, typer.Option("--threads", help="Worker threads (output never depends on it).", min=1)] = 1,
     strategy: Annotated[str, typer.Option("--strategy", help="Block encoder: optimized or reference.")] = "optimized",
@@ -49,11 +50,11 @@ def compress_cmd(
     topo = None
     if mesh is not None:
         try:
-            topo = dmm.read_obj_triangles(str(mesh))
+            topo = dmm.read_mesh_triangles(str(mesh))
         except OSError as e:
             fail(f"cannot read {mesh}: {e.strerror or e}", code=EXIT_UNREADABLE)
         except (ValueError, IndexError) as e:
-            fail(f"{mesh}: not a usable OBJ ({e})", code=EXIT_INVALID)
+            fail(f"{mesh}: not a usable mesh ({e})", code=EXIT_INVALID)
     mode: Literal["reference", "optimized"] = "reference" if strategy == "reference" else "optimized"
     try:
         out, stats = dmm.compress_bary(

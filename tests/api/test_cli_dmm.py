@@ -94,3 +94,34 @@ def test_levels_more_than_one_apart_name_the_triangles(tmp_path: Path) -> None:
     src = write(tmp_path, "in.bary", data)
     r = run("dmm", "compress", str(src), "-o", str(tmp_path / "o.bary"))
     assert r.returncode == 1 and "(0, 1)" in r.stderr
+
+
+def test_mesh_from_gltf_welds_duplicated_vertices(tmp_path: Path) -> None:
+    """A glTF whose triangles each have their own three vertices (as seams make them):
+    welding by POSITION gives back the shared edges, so the result equals the OBJ's."""
+    import json
+
+    data, indices = displacement_bary(level=3, with_indices=False)
+    src = write(tmp_path, "in.bary", data)
+    obj = tmp_path / "mesh.obj"
+    obj.write_text("".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in indices.tolist()))
+    flat = indices.reshape(-1)
+    pos = np.stack([flat % 97, flat // 97, np.zeros_like(flat)], axis=1).astype(np.float32)
+    blob = pos.tobytes()
+    (tmp_path / "m.bin").write_bytes(blob)
+    gltf_doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": "m.bin", "byteLength": len(blob)}],
+        "bufferViews": [{"buffer": 0, "byteLength": len(blob)}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(pos), "type": "VEC3"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+    }
+    (tmp_path / "m.gltf").write_text(json.dumps(gltf_doc))
+    a, b = tmp_path / "a.bary", tmp_path / "b.bary"
+    assert run("dmm", "compress", str(src), "-o", str(a), "--mesh", str(obj)).returncode == 0
+    r = run("dmm", "compress", str(src), "-o", str(b), "--mesh", str(tmp_path / "m.gltf"))
+    assert r.returncode == 0, r.stderr
+    assert a.read_bytes() == b.read_bytes()
+    (tmp_path / "x.ply").write_text("ply\n")
+    r = run("dmm", "compress", str(src), "-o", str(b), "--mesh", str(tmp_path / "x.ply"))
+    assert r.returncode == 1 and ".obj, .gltf or .glb" in r.stderr

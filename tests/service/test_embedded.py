@@ -345,3 +345,18 @@ def test_s3_store_end_to_end(tmp_path: Path, moto_url: str) -> None:
         assert f"blobs/{sha}" in keys and not (tmp_path / "data" / "blobs").exists()
     finally:
         s.stop()
+
+
+def test_dmm_compress_job_with_a_mesh(svc: Service, tmp_path: Path) -> None:
+    from tests.dmm_fixtures import displacement_bary
+
+    data, indices = displacement_bary(w=3, h=3, level=3, kind="detail", with_indices=False)
+    (tmp_path / "d.bary").write_bytes(data)
+    (tmp_path / "base.obj").write_text("".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in indices.tolist()))
+    with svc.client() as c:
+        inputs = {"bary": upload(c, tmp_path / "d.bary")["sha256"], "mesh": upload(c, tmp_path / "base.obj")["sha256"]}
+        done = wait_job(c, c.post("/v1/jobs", json={"kind": "dmm-compress", "inputs": inputs}).json()["id"])
+        assert done["status"] == "succeeded", done
+        no_mesh = c.post("/v1/jobs", json={"kind": "dmm-compress", "inputs": {"bary": inputs["bary"]}}).json()
+        failed = wait_job(c, no_mesh["id"])
+        assert failed["status"] == "failed" and "mesh" in failed["error"]["detail"]

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from microbake import bary, dispc1, grid
 
-__all__ = ["DmmError", "compress_bary", "decompress_bary", "read_obj_triangles"]
+__all__ = ["DmmError", "compress_bary", "decompress_bary", "read_mesh_triangles", "read_obj_triangles"]
 
 F = bary.Format
 _UNORM_MAX: dict[int, int] = {F.R11_UNORM_PACK16: 2047, F.R16_UNORM: 65535, F.R8_UNORM: 255}
@@ -64,6 +64,42 @@ def read_obj_triangles(path: str) -> npt.NDArray[np.uint32]:
     if not tris:
         raise DmmError(f"{path}: no faces")
     return np.array(tris, dtype=np.uint32)
+
+
+def read_mesh_triangles(path: str) -> npt.NDArray[np.uint32]:
+    """``(T, 3)`` topology ids of a mesh file's triangles: OBJ (its position ids), or glTF /
+    GLB (the TRIANGLES primitives of every mesh, in order, vertices welded by equal POSITION
+    so that seams duplicated for UVs or normals still count as shared edges)."""
+    suffix = path.lower().rsplit(".", 1)[-1]
+    if suffix == "obj":
+        return read_obj_triangles(path)
+    if suffix not in ("gltf", "glb"):
+        raise DmmError(f"{path}: a mesh is an .obj, .gltf or .glb")
+    from microbake import gltf
+
+    try:
+        doc = gltf.load(path)
+    except gltf.GltfError as e:
+        raise DmmError(str(e)) from None
+    positions, tris = [], []
+    base = 0
+    for m in doc.json.get("meshes", []):
+        for prim in m.get("primitives", []):
+            if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}):
+                continue
+            pos = np.asarray(doc.accessor(prim["attributes"]["POSITION"]), np.float32).reshape(-1, 3)
+            if "indices" in prim:
+                idx = np.asarray(doc.accessor(prim["indices"]), np.int64).reshape(-1)
+            else:
+                idx = np.arange(len(pos), dtype=np.int64)
+            tris.append(idx[: len(idx) // 3 * 3].reshape(-1, 3) + base)
+            positions.append(pos)
+            base += len(pos)
+    if not tris:
+        raise DmmError(f"{path}: no TRIANGLES primitive with POSITION")
+    allpos = np.concatenate(positions)
+    _, weld = np.unique(allpos.view(np.dtype((np.void, 12))).reshape(-1), return_inverse=True)
+    return weld.reshape(-1).astype(np.uint32)[np.concatenate(tris)]
 
 
 def _topology(f: bary.BaryFile, triangle_count: int, mesh: npt.NDArray[np.uint32] | None) -> npt.NDArray[np.uint32]:

@@ -163,3 +163,27 @@ def worker_cmd(
             "--without-mingle",
         ]
     )
+
+
+@serve_app.command("gc")
+def gc_cmd(
+    retention: Annotated[
+        float | None, typer.Option("--retention", help="Seconds to keep [MICROBAKE_GC_RETENTION_SECONDS].", min=0)
+    ] = None,
+) -> None:
+    """Collect garbage now: old finished jobs, unused uploads, blobs nothing references."""
+    import json
+
+    from microbake.service.config import load_settings
+    from microbake.service.db import Database
+    from microbake.service.gc import collect
+    from microbake.service.store import make_store
+
+    try:
+        settings = load_settings()
+        db = Database(settings.database_url)
+        db.migrate()
+        report = collect(db, make_store(settings), settings.gc_retention_seconds if retention is None else retention)
+    except (ValueError, OSError) as e:
+        fail(f"gc: {e}", code=2)
+    typer.echo(json.dumps(report))

@@ -33,3 +33,24 @@ def test_toml_file_and_environment(tmp_path: Path) -> None:
 def test_bad_tokens_are_refused() -> None:
     with pytest.raises(ValueError, match="read:TOKEN or write:TOKEN"):
         load_settings(env={"MICROBAKE_TOKENS": "admin:x"})
+
+
+def test_gc_command(tmp_path: Path) -> None:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from microbake.service.store import FileStore
+
+    FileStore(tmp_path / "blobs").put_bytes(b"orphan")
+    env = dict(os.environ, MICROBAKE_DATA_DIR=str(tmp_path))
+    exe = str(Path(sys.executable).parent / "microbake")
+    keep = subprocess.run([exe, "gc"], env=env, capture_output=True, text=True, timeout=60)
+    assert keep.returncode == 0 and json.loads(keep.stdout)["blobs_removed"] == 0  # younger than the retention
+    now = subprocess.run([exe, "gc", "--retention", "0"], env=env, capture_output=True, text=True, timeout=60)
+    assert now.returncode == 0 and json.loads(now.stdout) == {
+        "jobs_removed": 0,
+        "assets_removed": 0,
+        "blobs_removed": 1,
+    }

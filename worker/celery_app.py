@@ -34,10 +34,12 @@ def make_celery(settings: Settings) -> Celery:
         folder = settings.broker_folder()
         (folder / "queue").mkdir(parents=True, exist_ok=True)
         (folder / "processed").mkdir(parents=True, exist_ok=True)
+        (folder / "control").mkdir(parents=True, exist_ok=True)
         transport.update(
             data_folder_in=str(folder / "queue"),
             data_folder_out=str(folder / "queue"),
             processed_folder=str(folder / "processed"),
+            control_folder=str(folder / "control"),  # else kombu makes ./control in the working directory
             store_processed=False,
             polling_interval=0.02,  # the transport polls the folder (default 1 s: a second per job)
         )

@@ -88,7 +88,7 @@ def test_omm_public_api() -> None:
 
 
 def test_asset_modules_public_api() -> None:
-    assert set(gltf.__all__) == {"COMPONENT_DTYPES", "Document", "GltfError", "load", "load_bytes"}
+    assert set(gltf.__all__) == {"COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes"}
     assert set(images.__all__) == {"Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"}
     assert set(omm_assets.__all__) == {
         "EXTENSION", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview", "write_raw",

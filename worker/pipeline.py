@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import io
 import json
 import time
 import zipfile
@@ -111,17 +110,17 @@ def _omm(
         path = min(found, key=lambda p: (len(p.parts), str(p)))
     elif suffix in (".glb", ".gltf", ".obj"):
         path = src / PurePosixPath(name).name
-        path.write_bytes(mesh.read_bytes())
+        mesh.rename(path)  # the fetched inputs are this job's own files: moved, not copied
         for rel, f in files.items():
             if rel.startswith("files/"):
                 dst = _safe_path(src, rel[len("files/") :])
                 dst.parent.mkdir(parents=True, exist_ok=True)
-                dst.write_bytes(f.read_bytes())
+                f.rename(dst)
         if suffix == ".obj":
             if "texture" not in files:
                 raise JobInputError("an OBJ mesh needs a texture input")
             texture = src / ("texture" + PurePosixPath(names["texture"]).suffix.lower())
-            texture.write_bytes(files["texture"].read_bytes())
+            files["texture"].rename(texture)
     else:
         raise JobInputError(f"{name}: an omm mesh is a .glb, .gltf, .zip (of a glTF folder) or .obj")
     progress(0.1, "baking")
@@ -172,11 +171,9 @@ def _omm(
                 {"valid": True, "extension": omm_assets.EXTENSION, "micromaps": len(asset.primitives)},
             ),
         )
-    png = io.BytesIO()
     preview_path = work / "preview.png"
     images.save_png(preview_path, omm_assets.render_preview(asset, size=512))
-    png.write(preview_path.read_bytes())
-    outputs.append(Output("preview.png", png.getvalue(), "image/png"))
+    outputs.append(Output("preview.png", preview_path.read_bytes(), "image/png"))
     outputs.append(Output("stats.json", json.dumps(stats, indent=2).encode(), "application/json"))
     mt = sum(p.bake.stats()["micro_triangles"] for p in asset.primitives)
     return Result(outputs, stats, validation, micro_triangles=mt, bake_seconds=bake_seconds)
@@ -187,7 +184,7 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
     mesh = None
     if "mesh" in files:
         mesh_path = files["mesh"].with_name("mesh" + PurePosixPath(names["mesh"]).suffix.lower())
-        mesh_path.write_bytes(files["mesh"].read_bytes())  # the reader goes by the suffix
+        files["mesh"].rename(mesh_path)  # the reader goes by the suffix
         try:
             mesh = dmm.read_mesh_triangles(str(mesh_path))
         except (OSError, ValueError, IndexError) as e:
@@ -224,6 +221,21 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
     with contextlib.suppress(bary.BaryError):
         stats.update(bary.summary(bary.from_bytes(data)))
     ok = v["strict_valid"] if params["strict"] else v["valid"]
+    if "mesh" in files:  # the mesh it belongs to: one bary triangle (or mapping) per mesh triangle
+        mesh_path = files["mesh"].with_name("mesh" + PurePosixPath(names["mesh"]).suffix.lower())
+        files["mesh"].rename(mesh_path)
+        try:
+            mesh_triangles = len(dmm.read_mesh_triangles(str(mesh_path)))
+        except (OSError, ValueError, IndexError) as e:
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
+        bary_triangles: int | None = None
+        if v["valid"]:
+            f = bary.from_bytes(data)
+            mapping, tris = f.array("MeshTriangleMappings"), f.triangles
+            bary_triangles = len(mapping) if mapping is not None else len(tris) if tris is not None else 0
+        matches = bary_triangles == mesh_triangles
+        v["mesh"] = {"triangles": mesh_triangles, "bary_triangles": bary_triangles, "matches": matches}
+        ok = ok and matches
     v["passed"] = ok
     return Result([Output("validation.json", json.dumps(v, indent=2).encode(), "application/json")], stats, v)
 

@@ -15,7 +15,6 @@ import shutil
 import socket
 import tempfile
 import threading
-import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ from sqlalchemy.exc import OperationalError
 
 from microbake.service.config import Settings
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
-from microbake.service.store import BlobStore
+from microbake.service.store import BlobStore, copy_to
 from microbake.worker.pipeline import JobInputError, run_pipeline
 
 __all__ = ["Canceled", "TransientError", "run_job", "worker_name"]
@@ -205,8 +204,7 @@ def _fetch(
     for i, (role, sha) in enumerate(wanted):
         dst = work / f"in{i}"
         with open(dst, "wb") as f:
-            for chunk in store.open_chunks(sha):
-                f.write(chunk)
+            copy_to(store, sha, f)
         files[role] = dst
     return files, names
 
@@ -243,12 +241,3 @@ def reap(settings: Settings, db: Database, enqueue: Any, queue_depth: Any = None
     for job_id in requeued:
         enqueue(job_id)
     return requeued
-
-
-def wait_for(predicate: Any, timeout: float, interval: float = 0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(interval)
-    return bool(predicate())

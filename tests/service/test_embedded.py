@@ -10,7 +10,6 @@ import subprocess
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 
 from microbake import bary
@@ -257,7 +256,6 @@ def test_schemathesis_no_server_error_and_responses_match_the_schema(svc: Servic
         timeout=600,
     )
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
-    _ = httpx
 
 
 def test_python_client(svc: Service) -> None:
@@ -360,3 +358,22 @@ def test_dmm_compress_job_with_a_mesh(svc: Service, tmp_path: Path) -> None:
         no_mesh = c.post("/v1/jobs", json={"kind": "dmm-compress", "inputs": {"bary": inputs["bary"]}}).json()
         failed = wait_job(c, no_mesh["id"])
         assert failed["status"] == "failed" and "mesh" in failed["error"]["detail"]
+
+
+def test_validate_job_checks_the_mesh(svc: Service, tmp_path: Path) -> None:
+    from tests.dmm_fixtures import displacement_bary
+
+    data, indices = displacement_bary(w=3, h=2, level=2, with_indices=False)
+    (tmp_path / "d.bary").write_bytes(data)
+    (tmp_path / "right.obj").write_text("".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in indices.tolist()))
+    (tmp_path / "wrong.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    with svc.client() as c:
+        sha = upload(c, tmp_path / "d.bary")["sha256"]
+        results = {}
+        for name in ("right.obj", "wrong.obj"):
+            body = {"kind": "validate", "inputs": {"bary": sha, "mesh": upload(c, tmp_path / name)["sha256"]}}
+            results[name] = wait_job(c, c.post("/v1/jobs", json=body).json()["id"])
+    right, wrong = results["right.obj"]["validation"], results["wrong.obj"]["validation"]
+    assert right["mesh"] == {"triangles": len(indices), "bary_triangles": len(indices), "matches": True}
+    assert right["passed"] is True
+    assert wrong["mesh"]["matches"] is False and wrong["passed"] is False

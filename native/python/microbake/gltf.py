@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "load", "load_bytes"]
+__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes"]
 
 COMPONENT_DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5124: "<i4", 5125: "<u4", 5126: "<f4"}
 _COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
@@ -109,6 +109,15 @@ class Document:
             out = np.maximum(out.astype(np.float64) / info.max, -1.0).astype(np.float32)
         return out.reshape(count) if n == 1 else out
 
+    def image_file(self, index: int) -> Path | None:
+        """The file image ``index`` names by a relative URI, if it is one on disk."""
+        im = self.json.get("images", [])[index] if 0 <= index < len(self.json.get("images", [])) else {}
+        uri = im.get("uri", "")
+        if not uri or uri.startswith("data:") or self.base is None:
+            return None
+        p = self.base / urllib.parse.unquote(uri)
+        return p if p.is_file() else None
+
     def image(self, index: int) -> tuple[bytes, str, str]:
         """(bytes, file suffix, name) of image ``index``."""
         imgs = self.json.get("images", [])
@@ -167,7 +176,7 @@ class Document:
         p = Path(path)
         if p.suffix.lower() == ".glb":
             data = self.to_glb()
-            _atomic_write(p, data)
+            atomic_write(p, data)
             return [p]
         if p.suffix.lower() != ".gltf":
             raise GltfError(f"cannot save {p}: the name must end in .gltf or .glb")
@@ -180,7 +189,7 @@ class Document:
                 b["uri"] = urllib.parse.quote(name)
                 if set(b.get("extras", {})) == {"microbake"}:
                     del b["extras"]
-                _atomic_write(p.parent / name, bytes(self.buffers[i]))
+                atomic_write(p.parent / name, bytes(self.buffers[i]))
                 written.append(p.parent / name)
         for item in doc.get("buffers", []) + doc.get("images", []):
             uri = item.get("uri")
@@ -192,7 +201,7 @@ class Document:
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(src, dst)
                 written.append(dst)
-        _atomic_write(p, json.dumps(doc, indent=2).encode())
+        atomic_write(p, json.dumps(doc, indent=2).encode())
         return [p, *written]
 
     def to_glb(self) -> bytes:
@@ -233,7 +242,8 @@ class Document:
         return out
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
+    """Writes a temporary file beside ``path``, fsyncs it and renames it over ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as f:

@@ -141,11 +141,7 @@ class AssetBake:
         p = Path(path)
         suffix = p.suffix.lower()
         if suffix == ".bary":
-            data = self.to_bary()
-            tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
-            p.parent.mkdir(parents=True, exist_ok=True)
-            tmp.write_bytes(data)
-            os.replace(tmp, p)
+            gltf.atomic_write(p, self.to_bary())
             return [p]
         if suffix in (".gltf", ".glb"):
             return self.to_gltf().save(p)
@@ -349,8 +345,12 @@ def bake_asset(
             filt = "nearest" if sampler.get("magFilter") in _NEAREST_FILTERS else "linear"
             key = (t["source"], None)
             if key not in cache:
-                data, suffix, name = doc.image(t["source"])
-                cache[key] = images.load_alpha_bytes(data, suffix, name)
+                on_disk = doc.image_file(t["source"])
+                if on_disk is not None:
+                    cache[key] = images.load_alpha(on_disk)
+                else:
+                    data, suffix, name = doc.image(t["source"])
+                    cache[key] = images.load_alpha_bytes(data, suffix, name)
             a = cache[key]
             tex_name = a.source
             if not a.has_alpha and mat.get("alphaMode") == "MASK":

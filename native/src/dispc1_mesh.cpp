@@ -98,37 +98,35 @@ class MeshCompressor {
     for (uint32_t t = 0; t < t_; ++t)
       if (in_.levels[t] > kMaxLevel) return r.status = MeshStatus::BadLevel, r;
     mse_limit_ = 2048.0 * 2048.0 / std::pow(10.0, double(opt_.min_psnr) / 10.0);
-
-    // The neighbour table needs only the indices: one thread builds it while the others copy
-    // the values in.
+    // The vertex incidence needs only the indices: one thread builds it while the others
+    // copy the values in; the neighbour table then goes by triangle, in parallel.
     allocate_values();
-    bool values_ok = true;
-    if (workers_.threads() == 1) {
-      values_ok = load_values(0, t_);
-      build_adjacency();
-    } else {
-      const uint32_t pieces = workers_.threads() * 8;
-      std::atomic<bool> too_big{false};
-      workers_.parallel_for(pieces + 1, [&](uint32_t i) {
-        if (i == 0)
-          build_adjacency();
-        else if (!load_values(uint32_t(uint64_t(t_) * (i - 1) / pieces), uint32_t(uint64_t(t_) * i / pieces)))
-          too_big.store(true, std::memory_order_relaxed);
-      });
-      values_ok = !too_big.load();
-    }
-
-    if (!values_ok) return r.status = MeshStatus::BadValue, r;
-    for (uint32_t t = 0; t < t_; ++t)
-      for (const Neighbour& nb : neighbours(t))
-        if (nb.tri > t && std::abs(int(in_.levels[t]) - int(in_.levels[nb.tri])) > 1) {
-          if (r.conflict_count < conflict_capacity && conflicts) {
-            conflicts[2 * r.conflict_count] = t;
-            conflicts[2 * r.conflict_count + 1] = nb.tri;
+    dense_vertex_ids();
+    const uint32_t pieces = workers_.threads() == 1 ? 1 : workers_.threads() * 8;
+    std::atomic<bool> too_big{false};
+    workers_.parallel_for(
+        pieces + 1,
+        [&](uint32_t i) {
+          if (i == 0)
+            build_incidence();
+          else if (!load_values(uint32_t(uint64_t(t_) * (i - 1) / pieces), uint32_t(uint64_t(t_) * i / pieces)))
+            too_big.store(true, std::memory_order_relaxed);
+        },
+        1, 1);
+    if (too_big.load()) return r.status = MeshStatus::BadValue, r;
+    build_adjacency();
+    if (level_jumps_) {  // rare: collected in order for the message
+      for (uint32_t t = 0; t < t_; ++t)
+        for (const Neighbour& nb : neighbours(t))
+          if (nb.tri > t && std::abs(int(in_.levels[t]) - int(in_.levels[nb.tri])) > 1) {
+            if (r.conflict_count < conflict_capacity && conflicts) {
+              conflicts[2 * r.conflict_count] = t;
+              conflicts[2 * r.conflict_count + 1] = nb.tri;
+            }
+            ++r.conflict_count;
           }
-          ++r.conflict_count;
-        }
-    if (r.conflict_count) return r.status = MeshStatus::LevelJump, r;
+      return r.status = MeshStatus::LevelJump, r;
+    }
     unify_inputs();
     if (opt_.lossless_boundary) constrain_boundaries();
 
@@ -214,76 +212,110 @@ class MeshCompressor {
     return hi <= 2047;
   }
 
-  void build_adjacency() {
-    // Half-edges ordered by their vertex pair, then by triangle and edge, and grouped into a
-    // compact neighbour table. Dense vertex ids (the usual case) go through a counting sort
-    // on the lower id, then a sort of each (short) bucket; other ids through one sort. The
-    // order is total either way, so the table does not depend on anything but the input.
-    struct HalfEdge {
-      uint64_t key;  // lo << 32 | hi
-      uint32_t idx;  // 3 * triangle + edge
-      uint32_t from;
-      bool operator<(const HalfEdge& o) const { return key != o.key ? key < o.key : idx < o.idx; }
-    };
+  // Vertex ids as given when they are small (the usual case), else their ranks.
+  void dense_vertex_ids() {
+    const uint64_t corners = uint64_t(t_) * 3;
     uint32_t max_id = 0;
-    for (uint64_t i = 0; i < uint64_t(t_) * 3; ++i) max_id = std::max(max_id, in_.indices[i]);
-    auto half_edges = [&](auto&& emit) {
-      for (uint32_t t = 0; t < t_; ++t)
-        for (uint32_t e = 0; e < 3; ++e) {
-          const uint32_t a = in_.indices[3 * t + e], b = in_.indices[3 * t + (e + 1) % 3];
-          if (a != b) emit(HalfEdge{(uint64_t(std::min(a, b)) << 32) | std::max(a, b), 3 * t + e, a});
-        }
-    };
-    std::vector<HalfEdge> h;
-    dense_ids_ = uint64_t(max_id) < uint64_t(t_) * 8 + 1024;
-    if (dense_ids_) {
-      // and each vertex's first corner, whose value the others take (unify_inputs)
-      corner_source_.assign(size_t(max_id) + 1, UINT64_MAX);
-      for (uint32_t t = 0; t < t_; ++t)
-        for (uint32_t c = 0; c < 3; ++c) {
-          uint64_t& f = corner_source_[in_.indices[3 * t + c]];
-          if (f == UINT64_MAX) f = start_[t] + c;
-        }
-      std::vector<uint32_t> bucket(size_t(max_id) + 2, 0);
-      half_edges([&](const HalfEdge& x) { ++bucket[(x.key >> 32) + 1]; });
-      for (size_t i = 1; i < bucket.size(); ++i) bucket[i] += bucket[i - 1];
-      h.resize(bucket.back());
-      std::vector<uint32_t> fill(bucket.begin(), bucket.end() - 1);
-      half_edges([&](const HalfEdge& x) { h[fill[x.key >> 32]++] = x; });
-      for (size_t b = 0; b + 1 < bucket.size(); ++b)
-        if (bucket[b + 1] - bucket[b] > 1) std::sort(h.begin() + bucket[b], h.begin() + bucket[b + 1]);
-    } else {
-      h.reserve(size_t(t_) * 3);
-      half_edges([&](const HalfEdge& x) { h.push_back(x); });
-      std::sort(h.begin(), h.end());
+    for (uint64_t i = 0; i < corners; ++i) max_id = std::max(max_id, in_.indices[i]);
+    if (uint64_t(max_id) < uint64_t(t_) * 8 + 1024) {
+      ids_ = in_.indices;
+      vertex_ids_ = corners ? max_id + 1 : 0;
+      return;
     }
-    boundary_.assign(size_t(t_) * 3, 0);
-    adj_start_.assign(size_t(t_) + 1, 0);
-    auto groups = [&](auto&& fn) {
-      for (size_t i = 0; i < h.size();) {
-        size_t j = i;
-        while (j < h.size() && h[j].key == h[i].key) ++j;
-        fn(i, j);
-        i = j;
+    std::vector<uint64_t> key(corners);
+    for (uint64_t i = 0; i < corners; ++i) key[i] = uint64_t(in_.indices[i]) << 32 | uint32_t(i);
+    std::sort(key.begin(), key.end());
+    ranks_.resize(corners);
+    uint32_t rank = 0;
+    for (uint64_t i = 0; i < corners; ++i) {
+      if (i && (key[i] >> 32) != (key[i - 1] >> 32)) ++rank;
+      ranks_[uint32_t(key[i])] = rank;
+    }
+    ids_ = ranks_.data();
+    vertex_ids_ = rank + 1;
+  }
+
+  // Per vertex, the triangles that use it, ascending (a counting sort), and its first corner
+  // in work_ (whose value the other corners take: unify_inputs).
+  void build_incidence() {
+    inc_start_.assign(size_t(vertex_ids_) + 1, 0);
+    auto each_vertex = [&](auto&& fn) {  // every distinct vertex of every triangle, in order
+      for (uint32_t t = 0; t < t_; ++t) {
+        const uint32_t* v = ids_ + 3 * size_t(t);
+        fn(t, v[0], 0u);
+        if (v[1] != v[0]) fn(t, v[1], 1u);
+        if (v[2] != v[0] && v[2] != v[1]) fn(t, v[2], 2u);
       }
     };
-    groups([&](size_t i, size_t j) {
-      if (j - i == 1) boundary_[h[i].idx] = 1;
-      if (j - i > 2) manifold_ = false;
-      for (size_t a = i; a < j; ++a)
-        for (size_t b = i; b < j; ++b)
-          if (a != b && h[a].idx / 3 != h[b].idx / 3) ++adj_start_[h[a].idx / 3 + 1];
+    each_vertex([&](uint32_t, uint32_t v, uint32_t) { ++inc_start_[v + 1]; });
+    for (size_t v = 0; v < vertex_ids_; ++v) inc_start_[v + 1] += inc_start_[v];
+    inc_.resize(inc_start_[vertex_ids_]);
+    corner_source_.resize(vertex_ids_);
+    std::vector<uint32_t> fill(inc_start_.begin(), inc_start_.end() - 1);
+    each_vertex([&](uint32_t t, uint32_t v, uint32_t c) {
+      if (fill[v] == inc_start_[v]) corner_source_[v] = start_[t] + c;
+      inc_[fill[v]++] = t;
     });
+  }
+
+  // The neighbours of t across each of its edges (taken in order of their vertex pair, then
+  // edge index), each by triangle then edge; its boundary edges (used by no other half-edge);
+  // whether an edge has more than two half-edges or a neighbour more than one level away.
+  template <class Emit>
+  void scan_edges(uint32_t t, Emit&& emit, bool& non_manifold, bool& jump) {
+    const uint32_t* v = ids_ + 3 * size_t(t);
+    uint64_t key[3];
+    uint32_t order[3] = {0, 1, 2};
+    for (uint32_t e = 0; e < 3; ++e) {
+      const uint32_t a = v[e], b = v[(e + 1) % 3];
+      key[e] = uint64_t(std::min(a, b)) << 32 | std::max(a, b);
+    }
+    std::sort(order, order + 3, [&](uint32_t x, uint32_t y) { return key[x] != key[y] ? key[x] < key[y] : x < y; });
+    for (const uint32_t e : order) {
+      const uint32_t a = v[e], b = v[(e + 1) % 3];
+      if (a == b) continue;
+      uint32_t half_edges = 0;
+      for (uint32_t p = inc_start_[a]; p < inc_start_[a + 1]; ++p) {
+        const uint32_t u = inc_[p];
+        const uint32_t* w = ids_ + 3 * size_t(u);
+        for (uint32_t f = 0; f < 3; ++f) {
+          const uint32_t x = w[f], y = w[(f + 1) % 3];
+          if (x == y || !((x == a && y == b) || (x == b && y == a))) continue;
+          ++half_edges;
+          if (u == t) continue;
+          emit(Neighbour{u, uint8_t(e), uint8_t(f), uint8_t(x != a)});
+          jump |= std::abs(int(level(t)) - int(level(u))) > 1;
+        }
+      }
+      boundary_[3 * size_t(t) + e] = half_edges == 1;
+      non_manifold |= half_edges > 2;
+    }
+  }
+
+  void build_adjacency() {
+    boundary_.assign(size_t(t_) * 3, 0);
+    adj_start_.assign(size_t(t_) + 1, 0);
+    std::vector<uint8_t> flags(t_, 0);  // per triangle: 1 non-manifold edge, 2 level jump
+    auto scan = [&](uint32_t t, auto&& emit) {
+      bool non_manifold = false, jump = false;
+      scan_edges(t, emit, non_manifold, jump);
+      flags[t] = uint8_t(non_manifold | jump << 1);
+    };
+    workers_.parallel_for(
+        t_, [&](uint32_t t) { scan(t, [&](const Neighbour&) { ++adj_start_[t + 1]; }); }, kCheapGrain / 4);
     for (uint32_t t = 0; t < t_; ++t) adj_start_[t + 1] += adj_start_[t];
     adj_.resize(adj_start_[t_]);
-    std::vector<uint32_t> fill(adj_start_.begin(), adj_start_.end() - 1);
-    groups([&](size_t i, size_t j) {
-      for (size_t a = i; a < j; ++a)
-        for (size_t b = i; b < j; ++b)
-          if (a != b && h[a].idx / 3 != h[b].idx / 3)
-            adj_[fill[h[a].idx / 3]++] = {h[b].idx / 3, uint8_t(h[a].idx % 3), uint8_t(h[b].idx % 3),
-                                          uint8_t(h[a].from != h[b].from)};
-    });
+    workers_.parallel_for(
+        t_,
+        [&](uint32_t t) {
+          Neighbour* out = adj_.data() + adj_start_[t];
+          scan(t, [&](const Neighbour& nb) { *out++ = nb; });
+        },
+        kCheapGrain / 4);
+    uint8_t any = 0;
+    for (uint32_t t = 0; t < t_; ++t) any |= flags[t];
+    manifold_ = !(any & 1);
+    level_jumps_ = any & 2;
   }
 
   struct NeighbourRange {
@@ -293,12 +325,16 @@ class MeshCompressor {
     const Neighbour* end() const { return last; }
   };
   NeighbourRange neighbours(uint32_t t) const { return {adj_.data() + adj_start_[t], adj_.data() + adj_start_[t + 1]}; }
-  std::vector<uint8_t> boundary_;
-  bool dense_ids_ = false;               // vertex ids below 8 per triangle: direct tables
-  std::vector<uint64_t> corner_source_;  // dense ids: per vertex, its first corner in work_
-  bool manifold_ = true;                 // no edge with more than two triangles
-  Formats order_{};                      // of the level being coded
-  double mse_limit_ = 0;                 // the PSNR gate as a weighted-MSE bound
+  std::vector<uint8_t> boundary_;  // per triangle edge: no other triangle has it
+  const uint32_t* ids_ = nullptr;  // per corner: its dense vertex id
+  std::vector<uint32_t> ranks_;    // the dense ids, when the input's are not
+  uint32_t vertex_ids_ = 0;
+  std::vector<uint32_t> inc_start_, inc_;  // per vertex: the triangles using it
+  std::vector<uint64_t> corner_source_;    // per vertex: its first corner in work_
+  bool manifold_ = true;                   // no edge with more than two triangles
+  bool level_jumps_ = false;               // neighbours more than one level apart
+  Formats order_{};                        // of the level being coded
+  double mse_limit_ = 0;                   // the PSNR gate as a weighted-MSE bound
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
@@ -319,27 +355,17 @@ class MeshCompressor {
   // Before coding: one value per shared vertex (the lower triangle's, the coarser one's on
   // edges between levels), corners included, so neighbours start from equal inputs.
   void unify_inputs() {
-    // corners: the value of the lowest triangle that uses the mesh vertex (a direct table
-    // for the usual dense vertex ids, a sort otherwise)
-    if (dense_ids_) {  // the sources never change, so the triangles gather in parallel
-      workers_.parallel_for(
-          t_,
-          [&](uint32_t t) {
-            for (uint32_t c = 0; c < 3; ++c) {
-              const uint64_t f = corner_source_[in_.indices[3 * t + c]];
-              if (f != start_[t] + c) work_[start_[t] + c] = work_[f];
-            }
-          },
-          kCheapGrain);
-    } else {
-      std::vector<std::pair<uint32_t, uint64_t>> corner;  // (vertex id, position in work_)
-      corner.reserve(size_t(t_) * 3);
-      for (uint32_t t = 0; t < t_; ++t)
-        for (uint32_t c = 0; c < 3; ++c) corner.emplace_back(in_.indices[3 * t + c], start_[t] + c);
-      std::stable_sort(corner.begin(), corner.end(), [](auto& a, auto& b) { return a.first < b.first; });
-      for (size_t i = 1; i < corner.size(); ++i)
-        if (corner[i].first == corner[i - 1].first) work_[corner[i].second] = work_[corner[i - 1].second];
-    }
+    // corners: the value of the first triangle that uses the mesh vertex; the sources never
+    // change, so the triangles gather in parallel
+    workers_.parallel_for(
+        t_,
+        [&](uint32_t t) {
+          for (uint32_t c = 0; c < 3; ++c) {
+            const uint64_t f = corner_source_[ids_[3 * size_t(t) + c]];
+            if (f != start_[t] + c) work_[start_[t] + c] = work_[f];
+          }
+        },
+        kCheapGrain);
     // Edges: on a manifold mesh every edge has one source and is written once, and the
     // corners are already equal, so the triangles go in parallel (corners skipped). An edge
     // with more than two triangles makes the copies order-dependent: then in order.

@@ -2,35 +2,79 @@
 // threads start once and serve every parallel loop of the call, instead of a thread start
 // (about 40 us on this project's VMs) per loop. The calling thread works too.
 //
-// parallel_for hands out chunks of consecutive items from a shared counter, so which thread
-// runs an item depends on timing: callers write each item's results to its own slot and
-// decide anything order-dependent afterwards, in item order.
+// Waiting is spin-then-sleep: a helper that finished a loop polls for the next one for a
+// short while (kSpinHelper) before it sleeps on a futex, and the caller polls for the
+// helpers' last items (kSpinCaller) before it sleeps. A futex wake-up of an idle vCPU costs
+// 20-80 us on this project's VMs, paid at both ends of every loop; a call of a few
+// milliseconds runs a dozen loops. The polls use the CPU's pause hint, so a spinning thread
+// takes little from a sibling hyperthread doing the serial work in between.
+//
+// parallel_for gives each thread its own contiguous part of the items (the caller the first,
+// helper k the (k+1)-th), taken in chunks from the front; a thread that finished its part
+// takes chunks from the back of the others'. So loops over the same items run mostly on the
+// same thread, and the data one loop wrote is in that core's cache for the next (a shared
+// counter interleaving chunks made every loop after the first pull half its cache lines
+// across cores: twice the time per item on two threads). Which thread runs an item still
+// depends on timing: callers write each item's results to its own slot and decide anything
+// order-dependent afterwards, in item order.
 #pragma once
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <thread>
+#include <tuple>
 #include <type_traits>
+#include <utility>
 #include <vector>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
 
 namespace microbake::detail {
 
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  _mm_pause();
+#elif defined(__aarch64__)
+  asm volatile("yield");
+#endif
+}
+
+// Polls done() until it holds or `limit` has passed; true when it held.
+template <class Done>
+bool spin_until(Done&& done, std::chrono::microseconds limit) {
+  const auto until = std::chrono::steady_clock::now() + limit;
+  for (;;) {
+    for (int i = 0; i < 32; ++i) {
+      if (done()) return true;
+      cpu_relax();
+    }
+    if (std::chrono::steady_clock::now() >= until) return done();
+  }
+}
+
 class Workers {
  public:
+  static constexpr std::chrono::microseconds kSpinHelper{200};   // serial gaps between loops
+  static constexpr std::chrono::microseconds kSpinCaller{2000};  // the helpers' last chunks
+
   explicit Workers(uint32_t threads) : threads_(std::max<uint32_t>(1, threads)) {
     helpers_.reserve(threads_ - 1);
-    for (uint32_t i = 1; i < threads_; ++i) helpers_.emplace_back([this] { serve(); });
+    for (uint32_t i = 1; i < threads_; ++i) helpers_.emplace_back([this, i] { serve(i); });
   }
   Workers(const Workers&) = delete;
   Workers& operator=(const Workers&) = delete;
   ~Workers() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      stop_ = true;
+      stop_.store(true);
     }
     wake_.notify_all();
     for (auto& h : helpers_) h.join();
@@ -49,53 +93,80 @@ class Workers {
       for (uint32_t i = 0; i < count; ++i) fn(i);
       return;
     }
-    // Chunks of consecutive items keep the shared counter and the output cache lines quiet.
+    // Chunks of consecutive items keep the counters and the output cache lines quiet.
     chunk_ = chunk ? chunk : std::max<uint32_t>(1, std::min<uint32_t>(64, count / (threads_ * 8)));
-    count_ = count;
-    next_.store(0, std::memory_order_relaxed);
+    for (uint32_t k = 0; k < threads_; ++k)
+      parts_[k].span.store(
+          pack(uint32_t(uint64_t(count) * k / threads_), uint32_t(uint64_t(count) * (k + 1) / threads_)),
+          std::memory_order_relaxed);
     call_ = [](void* f, uint32_t i) { (*static_cast<std::remove_reference_t<Fn>*>(f))(i); };
     fn_ = const_cast<std::remove_const_t<std::remove_reference_t<Fn>>*>(&fn);
     error_ = nullptr;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      busy_ = uint32_t(helpers_.size());
-      ++generation_;
+    busy_.store(uint32_t(helpers_.size()));
+    generation_.fetch_add(1);  // seq_cst: pairs with a helper's sleepers_ / generation_ (below)
+    if (sleepers_.load()) {
+      std::lock_guard<std::mutex> lock(mutex_);  // a helper between its check and its wait
     }
-    wake_.notify_all();
-    work();
-    std::unique_lock<std::mutex> lock(mutex_);
-    done_.wait(lock, [this] { return busy_ == 0; });
+    if (sleepers_.load()) wake_.notify_all();
+    work(0);
+    if (!spin_until([this] { return busy_.load(std::memory_order_acquire) == 0; }, kSpinCaller)) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      caller_sleeping_.store(true);
+      done_.wait(lock, [this] { return busy_.load() == 0; });
+      caller_sleeping_.store(false);
+    }
     if (error_) std::rethrow_exception(error_);
   }
 
  private:
-  void work() {
+  static uint64_t pack(uint32_t front, uint32_t back) { return uint64_t(back) << 32 | front; }
+
+  // Takes up to chunk_ items from the front (own part) or the back (another's) of part p:
+  // [first, last), empty when the part is done.
+  std::pair<uint32_t, uint32_t> take(uint32_t p, bool front) {
+    std::atomic<uint64_t>& span = parts_[p].span;
+    uint64_t s = span.load(std::memory_order_relaxed);
+    for (;;) {
+      const uint32_t f = uint32_t(s), b = uint32_t(s >> 32);
+      if (f >= b) return {0, 0};
+      const uint32_t n = std::min(chunk_, b - f);
+      const uint64_t next = front ? pack(f + n, b) : pack(f, b - n);
+      if (span.compare_exchange_weak(s, next, std::memory_order_relaxed))
+        return front ? std::pair{f, f + n} : std::pair{b - n, b};
+    }
+  }
+
+  void work(uint32_t slot) {
     try {
-      for (uint32_t b; (b = next_.fetch_add(chunk_, std::memory_order_relaxed)) < count_;)
-        for (uint32_t i = b, e = std::min(count_, b + chunk_); i < e; ++i) call_(fn_, i);
+      for (uint32_t k = 0; k < threads_; ++k) {
+        const uint32_t p = (slot + k) % threads_;
+        for (auto [i, e] = take(p, k == 0); i < e; std::tie(i, e) = take(p, k == 0))
+          for (; i < e; ++i) call_(fn_, i);
+      }
     } catch (...) {
-      next_.store(count_, std::memory_order_relaxed);  // the others stop at their next chunk
+      for (uint32_t k = 0; k < threads_; ++k) parts_[k].span.store(0, std::memory_order_relaxed);  // the others stop
       std::lock_guard<std::mutex> lock(mutex_);
       if (!error_) error_ = std::current_exception();
     }
   }
 
-  void serve() {
+  void serve(uint32_t slot) {
     uint64_t seen = 0;
     for (;;) {
-      {
+      auto fresh = [&] { return stop_.load(std::memory_order_acquire) || generation_.load() != seen; };
+      if (!spin_until(fresh, kSpinHelper)) {
         std::unique_lock<std::mutex> lock(mutex_);
-        wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
-        if (stop_) return;
-        seen = generation_;
+        sleepers_.fetch_add(1);  // seq_cst, then generation_ is read again by the predicate
+        wake_.wait(lock, fresh);
+        sleepers_.fetch_sub(1);
       }
-      work();
-      bool last;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        last = --busy_ == 0;
+      if (stop_.load()) return;
+      seen = generation_.load();
+      work(slot);
+      if (busy_.fetch_sub(1) == 1 && caller_sleeping_.load()) {
+        std::lock_guard<std::mutex> lock(mutex_);  // the caller is in its wait or before it
+        done_.notify_one();
       }
-      if (last) done_.notify_one();
     }
   }
 
@@ -103,14 +174,17 @@ class Workers {
   std::vector<std::thread> helpers_;
   std::mutex mutex_;
   std::condition_variable wake_, done_;
-  uint64_t generation_ = 0;
-  uint32_t busy_ = 0;
-  bool stop_ = false;
-  // the loop being run (written before generation_ is bumped under the mutex)
+  std::atomic<uint64_t> generation_{0};
+  std::atomic<uint32_t> busy_{0}, sleepers_{0};
+  std::atomic<bool> stop_{false}, caller_sleeping_{false};
+  // the loop being run (written before generation_ is bumped)
   void (*call_)(void*, uint32_t) = nullptr;
   void* fn_ = nullptr;
-  uint32_t count_ = 0, chunk_ = 1;
-  std::atomic<uint32_t> next_{0};
+  uint32_t chunk_ = 1;
+  struct alignas(64) Part {
+    std::atomic<uint64_t> span{0};  // front | back << 32: the items still to take
+  };
+  std::unique_ptr<Part[]> parts_{new Part[threads_]};
   std::exception_ptr error_;
 };
 

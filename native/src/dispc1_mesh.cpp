@@ -278,6 +278,7 @@ class MeshCompressor {
       for (uint32_t p = inc_start_[a]; p < inc_start_[a + 1]; ++p) {
         const uint32_t u = inc_[p];
         const uint32_t* w = ids_ + 3 * size_t(u);
+        if (w[0] != b && w[1] != b && w[2] != b) continue;
         for (uint32_t f = 0; f < 3; ++f) {
           const uint32_t x = w[f], y = w[(f + 1) % 3];
           if (x == y || !((x == a && y == b) || (x == b && y == a))) continue;
@@ -301,19 +302,38 @@ class MeshCompressor {
       scan_edges(t, emit, non_manifold, jump);
       flags[t] = uint8_t(non_manifold | jump << 1);
     };
+    // One scan keeps up to three neighbours per triangle (all of them on a manifold mesh);
+    // only when a triangle has more does a second scan fill the table.
+    std::vector<Neighbour> first(size_t(t_) * 3);
     workers_.parallel_for(
-        t_, [&](uint32_t t) { scan(t, [&](const Neighbour&) { ++adj_start_[t + 1]; }); }, kCheapGrain / 4);
-    for (uint32_t t = 0; t < t_; ++t) adj_start_[t + 1] += adj_start_[t];
+        t_,
+        [&](uint32_t t) {
+          uint32_t n = 0;
+          scan(t, [&](const Neighbour& nb) {
+            if (n < 3) first[3 * size_t(t) + n] = nb;
+            ++n;
+          });
+          adj_start_[t + 1] = n;
+        },
+        kCheapGrain / 4);
+    uint8_t any = 0;
+    uint32_t most = 0;
+    for (uint32_t t = 0; t < t_; ++t) {
+      any |= flags[t];
+      most = std::max(most, adj_start_[t + 1]);
+      adj_start_[t + 1] += adj_start_[t];
+    }
     adj_.resize(adj_start_[t_]);
     workers_.parallel_for(
         t_,
         [&](uint32_t t) {
           Neighbour* out = adj_.data() + adj_start_[t];
-          scan(t, [&](const Neighbour& nb) { *out++ = nb; });
+          if (most <= 3)
+            std::copy_n(first.data() + 3 * size_t(t), adj_start_[t + 1] - adj_start_[t], out);
+          else
+            scan(t, [&](const Neighbour& nb) { *out++ = nb; });
         },
         kCheapGrain / 4);
-    uint8_t any = 0;
-    for (uint32_t t = 0; t < t_; ++t) any |= flags[t];
     manifold_ = !(any & 1);
     level_jumps_ = any & 2;
   }

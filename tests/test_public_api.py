@@ -75,6 +75,7 @@ def test_dispc1_and_dmm_public_api() -> None:
     }  # fmt: skip
     assert set(dmm.__all__) == {
         "DmmError", "compress_bary", "decompress_bary", "read_mesh_triangles", "read_obj_triangles",
+        "MIP_LEVEL", "MIP_MIN_LEVEL", "mip_values", "pack_r11", "unpack_r11",
     }  # fmt: skip
     assert all(hasattr(dispc1, n) for n in dispc1.__all__) and all(hasattr(dmm, n) for n in dmm.__all__)
 

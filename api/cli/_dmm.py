@@ -35,6 +35,9 @@ def compress_cmd(
     ] = None,
     threads: Annotated[int, typer.Option("--threads", help="Worker threads (output never depends on it).", min=1)] = 1,
     strategy: Annotated[str, typer.Option("--strategy", help="Block encoder: optimized or reference.")] = "optimized",
+    mips: Annotated[
+        bool, typer.Option("--mips", help="Add packed uncompressed mips (level 2, for triangles of level 4 and 5).")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
 ) -> None:
     """Compress to DispC1, watertight; the output passes `microbake bary validate --strict`."""
@@ -66,6 +69,7 @@ def compress_cmd(
             lossless_boundary=lossless_boundary,
             threads=threads,
             strategy=mode,
+            mips=mips,
         )
     except (dmm.DmmError, ValueError) as e:
         fail(f"{input}: {e}", code=EXIT_INVALID)

@@ -60,6 +60,9 @@ const char* problem_code_name(ProblemCode code) {
     case ProblemCode::GroupLevels: return "group_levels";
     case ProblemCode::FormatLevel: return "format_level";
     case ProblemCode::ValueFormatUnknown: return "value_format_unknown";
+    case ProblemCode::MipsElementFormat: return "mips_element_format";
+    case ProblemCode::MipsRange: return "mips_range";
+    case ProblemCode::MipsLevel: return "mips_level";
   }
   return "unknown";
 }
@@ -272,6 +275,28 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
       break;
     case ProblemCode::ValueFormatUnknown:
       n = std::snprintf(out, capacity, "value format %" PRIu64 " is not a known .bary format", v);
+      break;
+    case ProblemCode::MipsElementFormat:
+      n = std::snprintf(out, capacity,
+                        "UncompressedMips element format %" PRIu64 " (byte size %" PRIu64
+                        "): DispC1 mips are R11_unorm_packed_align32 (1000397002), element size 1",
+                        v, e);
+      break;
+    case ProblemCode::MipsRange:
+      if (t >= 0)
+        n = std::snprintf(out, capacity,
+                          "triangle %lld: its mip at byte %" PRIu64 " (%" PRIu64
+                          " bytes of group %lld's mips) is unaligned, overlaps the previous one or lies outside them",
+                          t, v, e, g);
+      else
+        n = std::snprintf(out, capacity,
+                          "group %lld: its mips end at byte %" PRIu64 ", past the %" PRIu64
+                          " bytes of UncompressedMips, or overlap the previous group's",
+                          g, v, e);
+      break;
+    case ProblemCode::MipsLevel:
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: mip level %" PRIu64 " is not below the triangle's level %" PRIu64, t, v, e);
       break;
     default: n = std::snprintf(out, capacity, "unknown problem %u", unsigned(p.code)); break;
   }

@@ -556,7 +556,41 @@ class Validator {
     if (has(StdProperty::GroupUncompressedMips) && gmips != groups)
       add_at(ProblemCode::MipsCount, StdProperty::GroupUncompressedMips, gmips, groups);
     ElementInfo e;
-    info16(StdProperty::UncompressedMips, &e);
+    if (!info16(StdProperty::UncompressedMips, &e)) return;
+    if (e.element_format != kR11Packed || e.element_byte_size != 1)
+      add_at(ProblemCode::MipsElementFormat, StdProperty::UncompressedMips, e.element_format, e.element_byte_size);
+    if (n != 3 || tmips != tris || gmips != groups || e.element_format != kR11Packed || e.element_byte_size != 1)
+      return;
+    // Offsets in bytes (element size 1): each group's mips inside the data, each triangle's
+    // (or ~0 for none) 4-byte aligned, ascending, inside its group's, below its level.
+    const int32_t gp = int32_t(StdProperty::GroupUncompressedMips),
+                  gi = span(StdProperty::GroupUncompressedMips).table_index;
+    const int32_t tp = int32_t(StdProperty::TriangleUncompressedMips),
+                  ti = span(StdProperty::TriangleUncompressedMips).table_index;
+    uint64_t group_end = 0;
+    for (uint64_t g = 0; g < groups; ++g) {
+      const auto gm = element<GroupUncompressedMip>(StdProperty::GroupUncompressedMips, g);
+      const uint64_t first = gm.mip_first, end = first + gm.mip_count;
+      if (end > e.element_count || first < group_end)
+        add(ProblemCode::MipsRange, gp, end, e.element_count, int64_t(g), -1, gi);
+      group_end = std::max(group_end, end);
+      const Group gr = element<Group>(StdProperty::Groups, g);
+      const uint64_t tf = gr.triangle_first, tl = std::min<uint64_t>(tf + gr.triangle_count, tris);
+      uint64_t prev_end = 0;
+      for (uint64_t t = tf; t < tl; ++t) {
+        const auto m = element<TriangleUncompressedMip>(StdProperty::TriangleUncompressedMips, t);
+        if (m.mip_offset == UINT32_MAX) continue;
+        const Triangle tr = element<Triangle>(StdProperty::Triangles, t);
+        if (m.subdiv_level >= tr.subdiv_level)
+          add(ProblemCode::MipsLevel, tp, m.subdiv_level, tr.subdiv_level, int64_t(g), int64_t(t), ti);
+        const uint64_t bytes =
+            m.subdiv_level > kMaxBaryLevel ? UINT32_MAX : (vertex_count(m.subdiv_level) * 11 + 31) / 32 * 4;
+        const uint64_t mip_end = uint64_t(m.mip_offset) + bytes;
+        if (m.mip_offset % 4 || m.mip_offset < prev_end || mip_end > gm.mip_count)
+          add(ProblemCode::MipsRange, tp, m.mip_offset, gm.mip_count, int64_t(g), int64_t(t), ti);
+        prev_end = std::max(prev_end, mip_end);
+      }
+    }
   }
 
   void min_maxs(uint64_t tris) {

@@ -125,3 +125,15 @@ def test_mesh_from_gltf_welds_duplicated_vertices(tmp_path: Path) -> None:
     (tmp_path / "x.ply").write_text("ply\n")
     r = run("dmm", "compress", str(src), "-o", str(b), "--mesh", str(tmp_path / "x.ply"))
     assert r.returncode == 1 and ".obj, .gltf or .glb" in r.stderr
+
+
+def test_compress_with_mips(tmp_path: Path) -> None:
+    data, _ = displacement_bary(w=3, h=3, level=5)
+    src = write(tmp_path, "in.bary", data)
+    out = tmp_path / "out.bary"
+    r = run("dmm", "compress", str(src), "-o", str(out), "--mips", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["mip_bytes"] == 18 * 24
+    assert run("bary", "validate", "--strict", str(out)).returncode == 0
+    f = bary.open(out)
+    assert f.has("TriangleUncompressedMips") and f.has("UncompressedMips") and f.has("GroupUncompressedMips")

@@ -283,6 +283,9 @@ enum class ProblemCode : uint16_t {
   GroupLevels = 74,              // group minSubdivLevel > maxSubdivLevel
   FormatLevel = 75,              // DispC1 level above 5 or OpaC1 level above 12
   ValueFormatUnknown = 76,       // a value format outside the list in bary.md
+  MipsElementFormat = 77,        // UncompressedMips not R11_unorm_packed_align32 with element size 1
+  MipsRange = 78,  // a mip outside its group's mip bytes, unaligned, or overlapping; a group's outside the data
+  MipsLevel = 79,  // a triangle's mip level not below the triangle's level
 };
 
 enum class Severity : uint8_t {

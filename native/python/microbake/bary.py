@@ -454,10 +454,11 @@ def build(
     ``values`` holds the payload (typed per ``value_format``, or raw bytes for block
     formats); ``groups`` / ``triangles`` / ``histogram_entries`` / ``group_histograms`` are
     structured arrays of the ``*_DTYPE`` above (or anything numpy converts to them);
-    ``min_maxs`` is ``(triangles, 2)``; ``mesh`` maps an Info16 mesh property name to
-    ``(format, data)``; ``arrays`` maps other plain-array properties (``MeshGroups`` ...) to
-    their data; ``extra`` adds properties with unknown ids. The value alignment defaults to
-    128 for DispC1 and 4 otherwise. The result is not validated: call :func:`validate`.
+    ``min_maxs`` is ``(triangles, 2)``; ``mesh`` maps an Info16 property name (the mesh
+    properties, UncompressedMips) to ``(format, data)``; ``arrays`` maps other plain-array
+    properties (``MeshGroups``, the mip tables ...) to their data; ``extra`` adds properties
+    with unknown ids. The value alignment defaults to 128 for DispC1 and 4 otherwise. The
+    result is not validated: call :func:`validate`.
     """
     kind = _FORMAT_DTYPES.get(int(value_format), ("<u1", 1))
     vals = np.ascontiguousarray(np.asarray(values, dtype=kind[0]))

@@ -3,8 +3,17 @@
 ``compress_bary`` reads an uncompressed displacement ``.bary`` (R11_unorm_pack16, R16_unorm,
 R8_unorm, or R32_sfloat with group bias/scale), compresses every triangle watertight with
 :func:`microbake.dispc1.compress_mesh`, and writes a complete DispC1 ``.bary``: values (128-byte
-aligned), groups, triangles, histograms, TriangleMinMaxs of the decoded values, and the mesh
-properties of the input. ``decompress_bary`` turns a DispC1 file back into R11_unorm_pack16.
+aligned), groups, triangles, histograms, TriangleMinMaxs of the decoded values, the mesh
+properties of the input and, with ``mips=True``, packed uncompressed mips. ``decompress_bary``
+turns a DispC1 file back into R11_unorm_pack16.
+
+Packed mips (optional in bary.md) are what a rasteriser reads instead of decoding blocks at low
+detail: every triangle of level >= ``MIP_MIN_LEVEL`` gets its decoded values at the
+``MIP_LEVEL`` vertices (the 15 corners of its level-2 sub-triangles), bird order, packed as
+R11_unorm_packed_align32 (11 bits LSB-first in little-endian u32 words, 24 bytes per
+triangle). TriangleUncompressedMips holds each triangle's byte offset from its group's
+``mipFirst`` and the mip level (``~0`` and 0 for a triangle without one); GroupUncompressedMips
+each group's byte range. The levels are those NVIDIA's micromesh rasteriser reads.
 """
 
 from __future__ import annotations
@@ -18,7 +27,22 @@ import numpy.typing as npt
 
 from microbake import bary, dispc1, grid
 
-__all__ = ["DmmError", "compress_bary", "decompress_bary", "read_mesh_triangles", "read_obj_triangles"]
+__all__ = [
+    "MIP_LEVEL",
+    "MIP_MIN_LEVEL",
+    "DmmError",
+    "compress_bary",
+    "decompress_bary",
+    "mip_values",
+    "pack_r11",
+    "read_mesh_triangles",
+    "read_obj_triangles",
+    "unpack_r11",
+]
+
+MIP_LEVEL = 2  # the level of a packed mip
+MIP_MIN_LEVEL = 4  # triangles from this level up get one
+NO_MIP = 0xFFFFFFFF
 
 F = bary.Format
 _UNORM_MAX: dict[int, int] = {F.R11_UNORM_PACK16: 2047, F.R16_UNORM: 65535, F.R8_UNORM: 255}
@@ -200,6 +224,79 @@ def _carried(f: bary.BaryFile) -> dict[str, tuple[int, Any]]:
     return mesh
 
 
+def _pack_rows(rows: npt.NDArray[Any]) -> npt.NDArray[np.uint32]:
+    """Each row of UNORM11 values as R11_unorm_packed_align32 words: ``(M, k)`` -> ``(M, ceil(11k/32))``."""
+    m, k = rows.shape
+    n = (k * 11 + 31) // 32
+    words = np.zeros((m, n + 1), dtype=np.uint64)
+    for i in range(k):
+        words[:, (i * 11) >> 5] |= (rows[:, i].astype(np.uint64) & 0x7FF) << np.uint64((i * 11) & 31)
+    low = words & 0xFFFFFFFF
+    low[:, 1:] |= words[:, :-1] >> np.uint64(32)  # the bits that spilled into the next word
+    return low[:, :n].astype("<u4")
+
+
+def pack_r11(values: npt.ArrayLike) -> bytes:
+    """UNORM11 values as R11_unorm_packed_align32: 11 bits each, LSB-first, in little-endian u32
+    words, the last one zero-padded."""
+    return _pack_rows(np.asarray(values, dtype=np.uint16).reshape(1, -1)).tobytes()
+
+
+def unpack_r11(data: bytes, count: int) -> npt.NDArray[np.uint16]:
+    """The first ``count`` values of R11_unorm_packed_align32 bytes."""
+    words = np.concatenate([np.frombuffer(data, dtype="<u4").astype(np.uint64), [0]]).astype(np.uint64)
+    bit = np.arange(count, dtype=np.uint64) * np.uint64(11)
+    w = (bit >> np.uint64(5)).astype(np.intp)
+    both = words[w] | (words[w + 1] << np.uint64(32))
+    out: npt.NDArray[np.uint16] = ((both >> (bit & np.uint64(31))) & np.uint64(0x7FF)).astype(np.uint16)
+    return out
+
+
+def _mip_indices(level: int, layout: str) -> npt.NDArray[np.intp]:
+    """Positions, in a level-``level`` triangle's values, of the MIP_LEVEL vertices in bird order."""
+    step = 1 << (level - MIP_LEVEL)
+    index = grid.umajor_vertex_index if layout == "umajor" else grid.bird_vertex_index
+    corners = [grid.bird_vertex(i, MIP_LEVEL) for i in range(grid.vertex_count(MIP_LEVEL))]
+    return np.array([index(u * step, v * step, level) for u, v in corners], dtype=np.intp)
+
+
+def mip_values(
+    levels: npt.ArrayLike, values: npt.ArrayLike, layout: str = "bird"
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.uint16]]:
+    """``(has_mip, rows)``: which triangles get a packed mip (level >= MIP_MIN_LEVEL) and, per
+    triangle, its mip's 15 values (zeros without one), from the triangles' values back to back
+    in ``layout`` order."""
+    lv = np.asarray(levels, dtype=np.int64).reshape(-1)
+    vals = np.asarray(values, dtype=np.uint16).reshape(-1)
+    counts = (2**lv + 1) * (2**lv + 2) // 2
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp) if lv.size else np.zeros(0, np.intp)
+    rows = np.zeros((lv.size, grid.vertex_count(MIP_LEVEL)), dtype=np.uint16)
+    for level in sorted(set(lv.tolist())):
+        if level >= MIP_MIN_LEVEL:
+            tris = np.flatnonzero(lv == level)
+            rows[tris] = vals[starts[tris, None] + _mip_indices(level, layout)[None, :]]
+    return lv >= MIP_MIN_LEVEL, rows
+
+
+def _mips(
+    groups: list[tuple[int, int]], has_mip: npt.NDArray[np.bool_], rows: npt.NDArray[np.uint16]
+) -> tuple[dict[str, Any], npt.NDArray[np.uint8]]:
+    """The mip tables (for bary.build's ``arrays``) and the UncompressedMips bytes."""
+    size = (rows.shape[1] * 11 + 31) // 32 * 4
+    tri_mips = np.zeros(len(has_mip), dtype=bary.TRIANGLE_MIP_DTYPE)
+    tri_mips["mip_offset"] = NO_MIP
+    group_mips, chunks, done = [], [], 0
+    for tf, tc in groups:
+        mine = has_mip[tf : tf + tc]
+        tri_mips["mip_offset"][tf : tf + tc][mine] = np.arange(int(mine.sum())) * size
+        tri_mips["subdiv_level"][tf : tf + tc][mine] = MIP_LEVEL
+        chunks.append(_pack_rows(rows[tf : tf + tc][mine]).tobytes())
+        group_mips.append((done, len(chunks[-1])))
+        done += len(chunks[-1])
+    arrays = {"TriangleUncompressedMips": tri_mips, "GroupUncompressedMips": group_mips}
+    return arrays, np.frombuffer(b"".join(chunks), np.uint8)
+
+
 def compress_bary(
     data: bytes,
     *,
@@ -210,8 +307,10 @@ def compress_bary(
     lossless_boundary: bool = False,
     threads: int = 1,
     strategy: Literal["reference", "optimized"] = "optimized",
+    mips: bool = False,
 ) -> tuple[bytes, dict[str, Any]]:
-    """An uncompressed displacement ``.bary`` -> ``(DispC1 .bary bytes, stats)``."""
+    """An uncompressed displacement ``.bary`` -> ``(DispC1 .bary bytes, stats)``; ``mips`` adds
+    packed uncompressed mips (see the module's docstring)."""
     try:
         f = bary.from_bytes(data)
     except bary.BaryError as e:
@@ -257,6 +356,13 @@ def compress_bary(
         h = _histogram(t.levels[tf : tf + tc].tolist(), out.block_formats[tf : tf + tc].tolist())
         group_hist.append((len(hist_entries), len(h)))
         hist_entries += h
+    carried = _carried(f)
+    arrays: dict[str, Any] = {}
+    mip_bytes = 0
+    if mips:
+        arrays, mip_data = _mips(t.groups, *mip_values(t.levels, out.decoded, layout))
+        carried["UncompressedMips"] = (F.R11_UNORM_PACKED_ALIGN32, mip_data)
+        mip_bytes = int(mip_data.size)
     result = bary.build(
         values=np.frombuffer(bytes(buf), np.uint8),
         value_format=F.DISPC1_R11_UNORM_BLOCK,
@@ -267,10 +373,13 @@ def compress_bary(
         min_maxs=out.min_max,
         histogram_entries=hist_entries,
         group_histograms=group_hist,
-        mesh=_carried(f),
+        mesh=carried,
+        arrays=arrays,
     )
     s = dispc1.stats(t.values, out.decoded, t.levels, len(buf), out.block_formats)
     s["edge_mismatches"], s["gate_failures"] = out.edge_mismatches, out.gate_failures
+    if mips:
+        s["mip_bytes"] = mip_bytes
     s["file_bytes"] = len(result)
     return result, s
 

@@ -89,6 +89,7 @@ class DmmParams(_Strict):
     formats: str = "lvl5,lvl4,lvl3"
     lossless_boundary: bool = False
     strategy: Literal["optimized", "reference"] = "optimized"
+    mips: bool = False  # packed level-2 mips for triangles of level 4 and 5
 
 
 class ValidateParams(_Strict):

@@ -200,6 +200,7 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
             formats=params["formats"],
             lossless_boundary=params["lossless_boundary"],
             strategy=params["strategy"],
+            mips=params.get("mips", False),
             threads=params.get("_threads", 1),
         )
     except (dmm.DmmError, ValueError) as e:

@@ -136,6 +136,12 @@ def test_dmm_compress_job(svc: Service, tmp_path: Path) -> None:
         assert bary.validate(blob) == [] and done["stats"]["psnr"] >= 45
         v = c.get(f"/v1/artifacts/{out['sha256']}/validation").json()
         assert v["valid"] and v["name"].endswith(".dispc1.bary")
+        r = c.post("/v1/jobs", json={"kind": "dmm-compress", "inputs": {"bary": sha}, "params": {"mips": True}})
+        done = wait_job(c, r.json()["id"])
+        assert done["status"] == "succeeded" and done["stats"]["mip_bytes"] == 32 * 24, done
+        out = next(m for m in done["manifest"] if m["name"].endswith(".dispc1.bary"))
+        f = bary.from_bytes(c.get(f"/v1/artifacts/{out['sha256']}").content, strict=True)
+        assert f.has("UncompressedMips") and f.has("TriangleUncompressedMips")
 
 
 @pytest.mark.parametrize(

@@ -529,13 +529,19 @@ NB_MODULE(_native, m) {
         dispc1::CompressOptions opt{min_psnr,          max_error, formats,
                                     lossless_boundary, threads,   dispc1::Strategy(strategy)};
         const uint64_t bound = dispc1::compressed_bound(levels.data(), uint32_t(t), formats);
-        // the bound is far above the usual size and the bytes are copied out: not populated
-        std::unique_ptr<uint8_t[]> data(new uint8_t[bound]);
+        // The compressor writes straight into a bytes object of the bound's size, shrunk to the
+        // real size afterwards (a large block shrinks in place: no copy). Pages it never writes
+        // are never touched.
+        if (bound > uint64_t(PY_SSIZE_T_MAX)) throw nb::value_error("mesh too large");
+        PyObject* data = PyBytes_FromStringAndSize(nullptr, Py_ssize_t(bound));
+        if (!data) throw nb::python_error();
+        nb::object data_owner = nb::steal(data);
+        uint8_t* data_ptr = reinterpret_cast<uint8_t*>(PyBytes_AS_STRING(data));
         RawArray<uint32_t> byte_offsets(t);
         RawArray<uint16_t> block_formats(t), min_max(2 * t), decoded(values.shape(0));
         if (offsets || values.shape(0) != needed)  // values outside every triangle pass through
           std::memcpy(decoded.data, values.data(), values.shape(0) * sizeof(uint16_t));
-        dispc1::MeshOutput out{data.get(), bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};
+        dispc1::MeshOutput out{data_ptr, bound, byte_offsets.data, block_formats.data, min_max.data, decoded.data};
         std::vector<uint32_t> conflicts(2 * 64);
         dispc1::MeshResult r;
         {
@@ -556,7 +562,10 @@ NB_MODULE(_native, m) {
           for (uint32_t f = 1; f <= 3; ++f)
             if (r.histogram[l][f]) hist.append(nb::make_tuple(r.histogram[l][f], l, f));
         const size_t nd = decoded.size;
-        return nb::make_tuple(nb::bytes(data.get(), r.data_size), byte_offsets.release({t}), block_formats.release({t}),
+        data = data_owner.release().ptr();
+        if (_PyBytes_Resize(&data, Py_ssize_t(r.data_size)) != 0) throw nb::python_error();  // frees it on failure
+        data_owner = nb::steal(data);
+        return nb::make_tuple(data_owner, byte_offsets.release({t}), block_formats.release({t}),
                               min_max.release({t, 2}), decoded.release({nd}), hist, r.edge_mismatches, r.gate_failures);
       },
       "indices"_a, "levels"_a, "values"_a, "value_offsets"_a.none(), "layout"_a, "min_psnr"_a, "max_error"_a,

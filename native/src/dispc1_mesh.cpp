@@ -162,7 +162,6 @@ class MeshCompressor {
   const CompressOptions& opt_;
   const MeshOutput& out_;
   uint32_t t_;
-  microbake::detail::Workers workers_;
   std::vector<uint64_t> start_;    // per triangle: first value in work_ / decoded_
   BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
   BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
@@ -633,6 +632,10 @@ class MeshCompressor {
     r.status = MeshStatus::Ok;
     return r;
   }
+
+  // Declared last, so destroyed first: the helper threads are gone before the buffers above
+  // are unmapped (an unmap while a helper spins on another vCPU costs it a TLB shootdown).
+  microbake::detail::Workers workers_;
 };
 
 }  // namespace

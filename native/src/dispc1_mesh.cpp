@@ -85,7 +85,7 @@ Formats format_order(uint32_t level, uint32_t allowed) {
 
 // Per-triangle loops that only copy or compare edges go parallel from this many triangles
 // per thread.
-constexpr uint32_t kCheapGrain = 2048;
+constexpr uint32_t kCheapGrain = 512;
 
 class MeshCompressor {
  public:

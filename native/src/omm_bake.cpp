@@ -120,28 +120,30 @@ class Texture {
       : img_(img), ax_{opt.address_u, img.width}, ay_{opt.address_v, img.height}, border_(opt.border_alpha) {
     alpha_ = img.alpha;
     if (!alpha_) {  // UNORM8: byte / 255, as a shader's sampler sees it
-      own_.resize(size_t(img.width) * img.height);
+      // uninitialised (new float[]), so the pages are first touched by the threads that fill them
+      own_.reset(new float[size_t(img.width) * img.height]);
       auto convert = [&](uint32_t y) {
         const uint8_t* src = img.alpha_u8 + size_t(y) * img.width;
-        float* dst = own_.data() + size_t(y) * img.width;
+        float* dst = own_.get() + size_t(y) * img.width;
         for (uint32_t x = 0; x < img.width; ++x) dst[x] = float(src[x]) / 255.0f;
       };
-      if (workers && own_.size() >= 65536)
+      if (workers && size_t(img.width) * img.height >= 65536)
         workers->parallel_for(img.height, convert);
       else
         for (uint32_t y = 0; y < img.height; ++y) convert(y);
-      alpha_ = own_.data();
+      alpha_ = own_.get();
     }
     // level 0 is the image itself (min = max = alpha); level k holds min/max of 2^k x 2^k
     // texels
     uint32_t w = img.width, h = img.height;
-    levels_.push_back({w, h, {}, {}});
+    levels_.push_back({w, h, nullptr, nullptr});
     while (w > 1 || h > 1) {
       const Level& p = levels_.back();
-      const float* pmn = levels_.size() == 1 ? alpha_ : p.mn.data();
-      const float* pmx = levels_.size() == 1 ? alpha_ : p.mx.data();
+      const float* pmn = levels_.size() == 1 ? alpha_ : p.mn.get();
+      const float* pmx = levels_.size() == 1 ? alpha_ : p.mx.get();
       const uint32_t w2 = (w + 1) / 2, h2 = (h + 1) / 2;
-      Level q{w2, h2, std::vector<float>(size_t(w2) * h2), std::vector<float>(size_t(w2) * h2)};
+      Level q{w2, h2, std::unique_ptr<float[]>(new float[size_t(w2) * h2]),
+              std::unique_ptr<float[]>(new float[size_t(w2) * h2])};
       auto row = [&, w, h, w2](uint32_t y) {
         const size_t r0 = size_t(2 * y) * w, r1 = size_t(std::min(2 * y + 1, h - 1)) * w;
         for (uint32_t x = 0; x < w2; ++x) {
@@ -182,15 +184,15 @@ class Texture {
  private:
   struct Level {
     uint32_t w, h;
-    std::vector<float> mn, mx;
+    std::unique_ptr<float[]> mn, mx;  // every element written by the constructor
   };
   // Over valid texel indices: the pyramid level where the rectangle spans at most 2 x 2 cells.
   void block_range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, float& lo, float& hi) const {
     uint32_t k = 0;
     while (k + 1 < levels_.size() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)) ++k;
     const Level& l = levels_[k];
-    const float* mn = k ? l.mn.data() : alpha_;
-    const float* mx = k ? l.mx.data() : alpha_;
+    const float* mn = k ? l.mn.get() : alpha_;
+    const float* mx = k ? l.mx.get() : alpha_;
     for (int64_t y = y0 >> k; y <= (y1 >> k); ++y)
       for (int64_t x = x0 >> k; x <= (x1 >> k); ++x) {
         lo = std::min(lo, mn[size_t(y) * l.w + size_t(x)]);
@@ -200,7 +202,7 @@ class Texture {
 
   Image img_;
   const float* alpha_ = nullptr;  // img_.alpha, or own_ for UNORM8 input
-  std::vector<float> own_;
+  std::unique_ptr<float[]> own_;
   Axis ax_, ay_;
   float border_;
   std::vector<Level> levels_;

@@ -24,7 +24,7 @@ from microbake import dispc1, grid
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-from common import timed  # noqa: E402
+from common import timed, timed_pair  # noqa: E402
 
 
 def quad_grid(n: int) -> np.ndarray:
@@ -66,16 +66,18 @@ def run_case(n: int, level: int, kind: str, repeat: int) -> dict[str, Any]:
     values = values_for(indices, n, level, kind)
     microtris = len(indices) * 4**level
     row: dict[str, Any] = {"grid": n, "triangles": len(indices), "level": level, "data": kind}
+
+    def compress(strategy: str, threads: int) -> Any:
+        return lambda: dispc1.compress_mesh(indices, levels, values, min_psnr=50, strategy=strategy, threads=threads)
+
     for strategy in ("reference", "optimized"):
-        for threads in (1, 2):
-            if strategy == "reference" and threads == 2:
-                continue
-            t, out = timed(
-                lambda s=strategy, th=threads: dispc1.compress_mesh(
-                    indices, levels, values, min_psnr=50, strategy=s, threads=th
-                ),
-                repeat,
-            )
+        if strategy == "reference":
+            t, out = timed(compress(strategy, 1), repeat)
+            times = {1: t}
+        else:  # one and two threads alternating (timed_pair)
+            t1, t2, out = timed_pair(compress(strategy, 1), compress(strategy, 2), repeat)
+            times = {1: t1, 2: t2}
+        for threads, t in times.items():
             key = f"{strategy}_{threads}t"
             row[f"encode_{key}_mutri_s"] = microtris / t / 1e6
             if threads == 1:
@@ -86,14 +88,16 @@ def run_case(n: int, level: int, kind: str, repeat: int) -> dict[str, Any]:
                 row[f"{strategy}_histogram"] = {h["name"]: h["count"] for h in s["histogram"]}
                 row[f"{strategy}_edge_mismatches"] = out.edge_mismatches
             if strategy == "optimized" and threads == 1:
-                for dthreads in (1, 2):
-                    td, _ = timed(
+                d1, d2, _ = timed_pair(
+                    *(
                         lambda th=dthreads, o=out: dispc1.decompress_mesh(
                             levels, o.data, o.byte_offsets, o.block_formats, threads=th
-                        ),
-                        repeat,
-                    )
-                    row[f"decode_{dthreads}t_mutri_s"] = microtris / td / 1e6
+                        )
+                        for dthreads in (1, 2)
+                    ),
+                    repeat,
+                )
+                row["decode_1t_mutri_s"], row["decode_2t_mutri_s"] = microtris / d1 / 1e6, microtris / d2 / 1e6
     row["encode_speedup_vs_reference"] = row["encode_optimized_1t_mutri_s"] / row["encode_reference_1t_mutri_s"]
     row["encode_two_thread_scaling"] = row["encode_optimized_2t_mutri_s"] / row["encode_optimized_1t_mutri_s"]
     return row

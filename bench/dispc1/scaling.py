@@ -2,8 +2,9 @@
 
     .venv/bin/python bench/dispc1/scaling.py [--rounds 5] [--repeat 7]
 
-Each round times one and two threads back to back (best of --repeat each) and prints the
-ratio, so the spread between rounds shows how much the shared VM moves the number.
+Each round times one and two threads alternating (best of --repeat each, bench/common.py
+timed_pair) and prints the ratio, so the spread between rounds shows how much the shared VM
+moves the number.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from common import timed
+from common import timed_pair
 
 from bench import quad_grid, values_for
 from microbake import dispc1
@@ -34,10 +35,13 @@ def main() -> None:
         levels = np.full(len(indices), level)
         values = values_for(indices, n, level, kind)
 
-        def run(threads: int, i: np.ndarray = indices, lv: np.ndarray = levels, v: np.ndarray = values) -> float:
-            return timed(lambda: dispc1.compress_mesh(i, lv, v, threads=threads), args.repeat)[0]
+        def run(i: np.ndarray = indices, lv: np.ndarray = levels, v: np.ndarray = values) -> float:
+            one, two, _ = timed_pair(
+                *(lambda th=th: dispc1.compress_mesh(i, lv, v, threads=th) for th in (1, 2)), args.repeat
+            )
+            return one / two
 
-        ratios = [run(1) / run(2) for _ in range(args.rounds)]
+        ratios = [run() for _ in range(args.rounds)]
         print(f"{n}x{n} L{level} {kind:6s} two threads / one: " + " ".join(f"{r:.2f}" for r in ratios))
 
 

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from common import timed  # noqa: E402
+from common import timed_pair  # noqa: E402
 
 from microbake import omm, omm_assets  # noqa: E402
 from tests.native.omm_vectors import load_case, micro_uvs  # noqa: E402
@@ -51,9 +51,10 @@ def brute_force(uvs: np.ndarray, tri: np.ndarray, alpha: np.ndarray, level: int)
 def bake_row(name: str, uvs, tri, alpha, level: int, fmt: int, repeat: int, baseline: bool) -> dict[str, Any]:
     row: dict[str, Any] = {"case": name, "level": level, "format": fmt, "triangles": len(tri)}
     row["micro_triangles"] = len(tri) * 4**level
-    for threads in (1, 2):
-        t, b = timed(lambda th=threads: omm.bake(tri, uvs, alpha, level=level, format=fmt, threads=th), repeat)
-        row[f"bake_{threads}t_s"] = t
+    row["bake_1t_s"], row["bake_2t_s"], b = timed_pair(
+        *(lambda th=threads: omm.bake(tri, uvs, alpha, level=level, format=fmt, threads=th) for threads in (1, 2)),
+        repeat,
+    )
     s = b.stats()
     row.update(known_coverage=s["known_coverage"], omm_count=s["omm_count"], array_bytes=s["array_bytes"])
     row["two_thread_scaling"] = row["bake_1t_s"] / row["bake_2t_s"]
@@ -106,19 +107,20 @@ def main() -> None:
                 baseline=level <= 10,
             )
         )
-    for threads in (1, 2):
-        t, a = timed(lambda th=threads: omm_assets.bake_asset(GVF, auto=True, threads=th), args.repeat)
-        if threads == 1:
-            asset_row: dict[str, Any] = {"case": "GlassVaseFlowers asset --auto", "level": "auto", "format": 4}
-            s = a.stats()
-            asset_row.update(
-                triangles=s["triangles"],
-                omm_count=s["omm_count"],
-                array_bytes=s["array_bytes"],
-                known_coverage=s["known_coverage"],
-                levels=a.primitives[0].bake.stats()["levels"],
-            )
-        asset_row[f"bake_{threads}t_s"] = t
+    t1, t2, a = timed_pair(
+        *(lambda th=threads: omm_assets.bake_asset(GVF, auto=True, threads=th) for threads in (1, 2)), args.repeat
+    )
+    asset_row: dict[str, Any] = {"case": "GlassVaseFlowers asset --auto", "level": "auto", "format": 4}
+    s = a.stats()
+    asset_row.update(
+        triangles=s["triangles"],
+        omm_count=s["omm_count"],
+        array_bytes=s["array_bytes"],
+        known_coverage=s["known_coverage"],
+        levels=a.primitives[0].bake.stats()["levels"],
+        bake_1t_s=t1,
+        bake_2t_s=t2,
+    )
     asset_row["two_thread_scaling"] = asset_row["bake_1t_s"] / asset_row["bake_2t_s"]
     rows.append(asset_row)
     # the same bake without the loading (glTF parse, PNG decode): what the baker scales
@@ -130,12 +132,13 @@ def main() -> None:
         "triangles": len(p.indices),
         "known_coverage": asset_row["known_coverage"],
     }
-    for threads in (1, 2):
-        t, _ = timed(
-            lambda th=threads: omm.bake(p.indices, p.uvs, gvf.alpha, level=p.bake.levels, compare="ge", threads=th),
-            args.repeat,
-        )
-        only[f"bake_{threads}t_s"] = t
+    only["bake_1t_s"], only["bake_2t_s"], _ = timed_pair(
+        *(
+            lambda th=threads: omm.bake(p.indices, p.uvs, gvf.alpha, level=p.bake.levels, compare="ge", threads=th)
+            for threads in (1, 2)
+        ),
+        args.repeat,
+    )
     only["two_thread_scaling"] = only["bake_1t_s"] / only["bake_2t_s"]
     rows.append(only)
     for r in rows:

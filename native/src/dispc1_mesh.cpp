@@ -25,8 +25,9 @@
 namespace microbake::dispc1 {
 namespace {
 
-// A scratch array, zero-filled, from allocate_pages (large ones on populated huge pages, so
-// the parallel loops that fill them take no page faults).
+// A scratch array from allocate_pages (large ones on populated huge pages, so the parallel
+// loops that fill them take no page faults): zero-filled, or left as it is (Fill::None) when
+// every element read is written first.
 template <class T>
 class BigArray {
  public:
@@ -34,11 +35,12 @@ class BigArray {
   BigArray(const BigArray&) = delete;
   BigArray& operator=(const BigArray&) = delete;
   ~BigArray() { release_pages(data_, bytes_); }
-  void allocate(size_t count) {
+  enum class Fill { Zero, None };
+  void allocate(size_t count, Fill fill = Fill::Zero) {
     release_pages(data_, bytes_);
     data_ = nullptr;
     bytes_ = std::max<size_t>(1, count * sizeof(T));
-    data_ = static_cast<T*>(allocate_pages(bytes_));
+    data_ = static_cast<T*>(allocate_pages(bytes_, fill == Fill::Zero));
     if (!data_) throw std::bad_alloc();
     size_ = count;
   }
@@ -132,7 +134,7 @@ class MeshCompressor {
 
     coded_.assign(t_, 0);
     passing_.assign(t_, 0);
-    edge_dec_.allocate(3 * size_t(t_) * kEdgeStride);
+    edge_dec_.allocate(3 * size_t(t_) * kEdgeStride, BigArray<uint16_t>::Fill::None);  // written per attempt
     disagree_.assign(adj_.size(), 0);
     format_.assign(t_, 0);
     slot_.assign(t_, nullptr);
@@ -141,7 +143,7 @@ class MeshCompressor {
     if (direct_) {
       dec_ = out_.decoded;
     } else {
-      decoded_.allocate(work_.size());
+      decoded_.allocate(work_.size(), BigArray<uint16_t>::Fill::None);  // written per attempt
       dec_ = decoded_.data();
     }
 
@@ -183,19 +185,20 @@ class MeshCompressor {
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
 
-  // The value arrays, by triangle (start_), zero-filled.
+  // The value arrays, by triangle (start_): filled by load_values.
   void allocate_values() {
     start_.resize(t_ + 1);
     uint64_t total = 0;
     for (uint32_t t = 0; t < t_; ++t) start_[t] = total, total += vertex_count(level(t));
     start_[t_] = total;
-    work_.allocate(total);
-    constrained_.allocate(total);
+    work_.allocate(total, BigArray<uint16_t>::Fill::None);
+    constrained_.allocate(total, BigArray<uint8_t>::Fill::None);
   }
 
-  // Copies the inputs of triangles [first, last) into work_ (bird order); false when a value
-  // exceeds UNORM11.
+  // Copies the inputs of triangles [first, last) into work_ (bird order) and clears their
+  // constrained_ flags; false when a value exceeds UNORM11.
   bool load_values(uint32_t first, uint32_t last) {
+    if (first < last) std::memset(constrained_.data() + start_[first], 0, start_[last] - start_[first]);
     uint16_t hi = 0;
     for (uint32_t t = first; t < last; ++t) {
       const uint32_t n = vertex_count(level(t));
@@ -518,7 +521,7 @@ class MeshCompressor {
   std::vector<uint32_t> pass(const std::vector<uint32_t>& pending, BlockFormat f, bool last, MeshResult& r) {
     const uint32_t size = triangle_bytes(f, level(pending[0]));
     pass_buffers_.push_back(std::make_unique<BigArray<uint8_t>>());
-    pass_buffers_.back()->allocate(pending.size() * size_t(size));
+    pass_buffers_.back()->allocate(pending.size() * size_t(size), BigArray<uint8_t>::Fill::None);  // every byte encoded
     for (size_t i = 0; i < pending.size(); ++i) slot_[pending[i]] = pass_buffers_.back()->data() + i * size;
     std::vector<uint8_t> ok(pending.size(), 0);
     workers_.parallel_for(uint32_t(pending.size()), [&](uint32_t i) { ok[i] = try_format(pending[i], f); });

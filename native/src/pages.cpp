@@ -22,7 +22,7 @@ size_t mapped_bytes(size_t bytes) {
 
 }  // namespace
 
-void* allocate_pages(size_t bytes) {
+void* allocate_pages(size_t bytes, bool zero) {
   if (bytes == 0) bytes = 1;
 #if defined(__linux__)
   if (bytes >= kMapThreshold) {
@@ -51,7 +51,7 @@ void* allocate_pages(size_t bytes) {
     return p;
   }
 #endif
-  return std::calloc(1, bytes);
+  return zero ? std::calloc(1, bytes) : std::malloc(bytes);
 }
 
 void release_pages(void* p, size_t bytes) {

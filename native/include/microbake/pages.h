@@ -6,15 +6,17 @@
 // transparent huge pages requested (MADV_HUGEPAGE) and populated up front
 // (MADV_POPULATE_WRITE, or one touch per page on kernels without it): a 64 MiB buffer costs
 // about 4 ms instead of 16 ms here, and its later passes take fewer TLB misses. Smaller
-// buffers come from calloc. Both are zero-filled.
+// buffers come from calloc, or from malloc when the caller fills every byte itself (zero =
+// false: no serial zero-fill of memory the parallel loops write anyway).
 #pragma once
 
 #include <cstddef>
 
 namespace microbake {
 
-// `bytes` zero-filled bytes (at least one), or nullptr when out of memory.
-void* allocate_pages(size_t bytes);
+// `bytes` bytes (at least one), zero-filled unless `zero` is false (then the content is
+// unspecified), or nullptr when out of memory.
+void* allocate_pages(size_t bytes, bool zero = true);
 
 // Releases what allocate_pages(bytes) returned; `bytes` must be the same value.
 void release_pages(void* p, size_t bytes);

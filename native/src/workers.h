@@ -7,7 +7,9 @@
 // helpers' last items (kSpinCaller) before it sleeps. A futex wake-up of an idle vCPU costs
 // 20-80 us on this project's VMs, paid at both ends of every loop; a call of a few
 // milliseconds runs a dozen loops. The polls use the CPU's pause hint, so a spinning thread
-// takes little from a sibling hyperthread doing the serial work in between.
+// takes little from a sibling hyperthread doing the serial work in between. With more
+// threads than CPUs the process may run on, nobody spins: a spinning thread would burn the
+// time slice another of the call's threads needs (4 threads on 2 CPUs ran 3x slower).
 //
 // parallel_for gives each thread its own contiguous part of the items (the caller the first,
 // helper k the (k+1)-th), taken in chunks from the front; a thread that finished its part
@@ -36,6 +38,9 @@
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
 #endif
+#if defined(__linux__)
+#include <sched.h>
+#endif
 
 namespace microbake::detail {
 
@@ -45,6 +50,15 @@ inline void cpu_relax() {
 #elif defined(__aarch64__)
   asm volatile("yield");
 #endif
+}
+
+// CPUs this process may run on (its affinity mask on Linux).
+inline uint32_t available_cpus() {
+#if defined(__linux__)
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof set, &set) == 0) return uint32_t(std::max(1, CPU_COUNT(&set)));
+#endif
+  return std::max(1u, std::thread::hardware_concurrency());
 }
 
 // Polls done() until it holds or `limit` has passed; true when it held.
@@ -65,7 +79,7 @@ class Workers {
   static constexpr std::chrono::microseconds kSpinHelper{200};   // serial gaps between loops
   static constexpr std::chrono::microseconds kSpinCaller{2000};  // the helpers' last chunks
 
-  explicit Workers(uint32_t threads) : threads_(std::max<uint32_t>(1, threads)) {
+  explicit Workers(uint32_t threads) : threads_(std::max<uint32_t>(1, threads)), spin_(threads_ <= available_cpus()) {
     helpers_.reserve(threads_ - 1);
     for (uint32_t i = 1; i < threads_; ++i) helpers_.emplace_back([this, i] { serve(i); });
   }
@@ -109,7 +123,8 @@ class Workers {
     }
     if (sleepers_.load()) wake_.notify_all();
     work(0);
-    if (!spin_until([this] { return busy_.load(std::memory_order_acquire) == 0; }, kSpinCaller)) {
+    if (!spin_until([this] { return busy_.load(std::memory_order_acquire) == 0; },
+                    spin_ ? kSpinCaller : std::chrono::microseconds(0))) {
       std::unique_lock<std::mutex> lock(mutex_);
       caller_sleeping_.store(true);
       done_.wait(lock, [this] { return busy_.load() == 0; });
@@ -154,7 +169,7 @@ class Workers {
     uint64_t seen = 0;
     for (;;) {
       auto fresh = [&] { return stop_.load(std::memory_order_acquire) || generation_.load() != seen; };
-      if (!spin_until(fresh, kSpinHelper)) {
+      if (!spin_until(fresh, spin_ ? kSpinHelper : std::chrono::microseconds(0))) {
         std::unique_lock<std::mutex> lock(mutex_);
         sleepers_.fetch_add(1);  // seq_cst, then generation_ is read again by the predicate
         wake_.wait(lock, fresh);
@@ -171,6 +186,7 @@ class Workers {
   }
 
   const uint32_t threads_;
+  const bool spin_;  // no more threads than CPUs
   std::vector<std::thread> helpers_;
   std::mutex mutex_;
   std::condition_variable wake_, done_;

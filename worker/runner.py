@@ -67,6 +67,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
                 return "held by another worker"
             job.status, job.worker, job.attempts = "running", me, job.attempts + 1
             job.started_at = job.started_at or now
+            started = _aware(job.started_at) or now
             job.heartbeat_at, job.progress, job.stage = now, 0.0, "fetching inputs"
             kind, inputs, params = job.kind, dict(job.inputs), dict(job.params)
     except OperationalError as e:
@@ -132,7 +133,8 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
                     status="succeeded",
                     progress=1.0,
                     stage="done",
-                    finished_at=utcnow(),
+                    finished_at=(finished := utcnow()),
+                    duration_seconds=max(0.0, (finished - started).total_seconds()),
                     manifest=manifest,
                     stats=result.stats,
                     validation=result.validation,

@@ -6,7 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
-from sqlalchemy import func, select
+from sqlalchemy import case, func, select
 
 from microbake.service.db import Job
 
@@ -54,9 +54,15 @@ def metrics(request: Request) -> PlainTextResponse:
             .where(Job.status == "succeeded")
             .group_by(Job.kind)
         ).all()
-        durations = s.execute(
-            select(Job.started_at, Job.finished_at).where(Job.status == "succeeded", Job.started_at.is_not(None))
-        ).all()
+        buckets = (0.1, 0.5, 1, 2, 5, 10, 30, 60, 300, 1800)
+        # one aggregate row, whatever the number of jobs: count, sum, then a count per bucket
+        timed = s.execute(
+            select(
+                func.count(),
+                func.coalesce(func.sum(Job.duration_seconds), 0.0),
+                *(func.coalesce(func.sum(case((Job.duration_seconds <= b, 1), else_=0)), 0) for b in buckets),
+            ).where(Job.status == "succeeded", Job.duration_seconds.is_not(None))
+        ).one()
     lines.append("# HELP microbake_jobs Jobs by state.")
     lines.append("# TYPE microbake_jobs gauge")
     for st in ("queued", "running", "succeeded", "failed", "canceled"):
@@ -64,18 +70,14 @@ def metrics(request: Request) -> PlainTextResponse:
     lines.append("# HELP microbake_queue_depth Jobs waiting for a worker.")
     lines.append("# TYPE microbake_queue_depth gauge")
     lines.append(f"microbake_queue_depth {by_state.get('queued', 0)}")
-    buckets = (0.1, 0.5, 1, 2, 5, 10, 30, 60, 300, 1800)
-    secs = []
-    for started, finished in durations:
-        if started and finished:
-            secs.append(max(0.0, (finished - started).total_seconds()))
+    count, total, *in_bucket = timed
     lines.append("# HELP microbake_job_duration_seconds Wall time of succeeded jobs, start to finish.")
     lines.append("# TYPE microbake_job_duration_seconds histogram")
-    for b in buckets:
-        lines.append(f'microbake_job_duration_seconds_bucket{{le="{b}"}} {sum(1 for x in secs if x <= b)}')
-    lines.append(f'microbake_job_duration_seconds_bucket{{le="+Inf"}} {len(secs)}')
-    lines.append(f"microbake_job_duration_seconds_sum {sum(secs)}")
-    lines.append(f"microbake_job_duration_seconds_count {len(secs)}")
+    for b, n in zip(buckets, in_bucket, strict=True):
+        lines.append(f'microbake_job_duration_seconds_bucket{{le="{b}"}} {n}')
+    lines.append(f'microbake_job_duration_seconds_bucket{{le="+Inf"}} {count}')
+    lines.append(f"microbake_job_duration_seconds_sum {float(total)}")
+    lines.append(f"microbake_job_duration_seconds_count {count}")
     lines.append("# HELP microbake_bake_seconds_total Seconds spent in the bakers, by job kind.")
     lines.append("# TYPE microbake_bake_seconds_total counter")
     lines.append("# HELP microbake_micro_triangles_total Micro-triangles baked, by job kind.")

@@ -172,7 +172,13 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
         assert ready["checks"] == {"database": "ok", "store": "ok", "broker": "ok"}
         m = c.get("/metrics").text
         assert 'microbake_jobs{state="succeeded"}' in m and "microbake_queue_depth" in m
-        assert "microbake_job_duration_seconds_bucket" in m
+        values = {
+            line.rsplit(" ", 1)[0]: float(line.rsplit(" ", 1)[1]) for line in m.splitlines() if not line.startswith("#")
+        }
+        # every succeeded job has a duration; the buckets are cumulative up to the count
+        assert values["microbake_job_duration_seconds_count"] == values['microbake_jobs{state="succeeded"}']
+        buckets = [v for k, v in values.items() if k.startswith("microbake_job_duration_seconds_bucket")]
+        assert buckets == sorted(buckets) and buckets[-1] == values["microbake_job_duration_seconds_count"]
         spec = c.get("/openapi.json").json()
         assert spec["openapi"].startswith("3.1")
         ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}

@@ -126,9 +126,25 @@ def test_migrations_and_models(tmp_path: Path, backend: str) -> None:
 
         with db.engine.begin() as c:
             c.execute(text("DROP TABLE IF EXISTS artifacts, jobs, assets, alembic_version CASCADE"))
+    db.migrate("0001")  # the first schema, with a job that succeeded before durations were stored
+    import datetime as dt
+
+    from sqlalchemy import text
+
+    t0 = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
+    with db.engine.begin() as c:
+        c.execute(
+            text(
+                "INSERT INTO jobs (id, kind, status, inputs, params, cache_key, progress, stage, attempts,"
+                " created_at, started_at, finished_at) VALUES ('j1', 'omm', 'succeeded', '{}', '{}', 'k', 1, 'done', 1,"
+                " :t0, :t0, :t1)"
+            ),
+            {"t0": t0, "t1": t0 + dt.timedelta(seconds=2.5)},
+        )
     db.migrate()
     db.migrate()  # idempotent
     with db.session() as s:
+        assert s.get(Job, "j1").duration_seconds == pytest.approx(2.5)  # backfilled by 0002
         s.add(Asset(sha256="a" * 64, size=5_000_000_000, media_type="x", filename="big"))
     with db.session() as s:
         assert s.get(Asset, "a" * 64).size == 5_000_000_000

@@ -43,26 +43,51 @@ class BlobStore(Protocol):
     def ping(self) -> None: ...
 
 
+class Spool:
+    """An upload on its way into a temporary file under ``folder``, hashed as it is written:
+    ``write`` raises TooLarge past ``limit`` bytes; ``finish()`` fsyncs and returns
+    ``(path, sha256, size)``; ``abort()`` removes the file."""
+
+    def __init__(self, folder: Path, limit: int) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix="upload-", dir=folder)
+        self.path, self.limit, self.size = Path(name), limit, 0
+        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
+        self._hash = hashlib.sha256()
+
+    def write(self, data: bytes | memoryview) -> None:
+        assert self._file is not None
+        self.size += len(data)
+        if self.size > self.limit:
+            raise TooLarge(self.limit)
+        self._hash.update(data)
+        self._file.write(data)
+
+    def finish(self) -> tuple[Path, str, int]:
+        assert self._file is not None
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        self._file = None
+        return self.path, self._hash.hexdigest(), self.size
+
+    def abort(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        self.path.unlink(missing_ok=True)
+
+
 async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple[Path, str, int]:
     """Streams an upload into a temporary file while hashing it: (path, sha256, size)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    h = hashlib.sha256()
-    size = 0
-    fd, name = tempfile.mkstemp(prefix="upload-", dir=folder)
+    s = Spool(folder, limit)
     try:
-        with os.fdopen(fd, "wb") as f:
-            async for chunk in chunks:
-                size += len(chunk)
-                if size > limit:
-                    raise TooLarge(limit)
-                h.update(chunk)
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
+        async for chunk in chunks:
+            s.write(chunk)
+        return s.finish()
     except BaseException:
-        Path(name).unlink(missing_ok=True)
+        s.abort()
         raise
-    return Path(name), h.hexdigest(), size
 
 
 def _check(sha256: str) -> None:

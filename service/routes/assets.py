@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from pathlib import PurePosixPath
-from typing import Annotated
+from pathlib import Path, PurePosixPath
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.responses import StreamingResponse
@@ -15,7 +14,7 @@ from microbake.service.db import Asset as AssetRow
 from microbake.service.db import utcnow
 from microbake.service.problems import ApiError
 from microbake.service.routes._blobs import blob_response, lookup
-from microbake.service.store import TooLarge, spool
+from microbake.service.store import Spool, TooLarge, spool
 from microbake.worker.pipeline import media_type_for
 
 router = APIRouter(prefix="/v1/assets", tags=["assets"])
@@ -25,19 +24,100 @@ def _record(a: AssetRow) -> Asset:
     return Asset(sha256=a.sha256, size=a.size, media_type=a.media_type, filename=a.filename)
 
 
-async def _multipart_file(request: Request):  # type: ignore[no-untyped-def]
-    """The first file part of a multipart body, streamed (python-multipart's parser)."""
-    from starlette.formparsers import MultiPartException, MultiPartParser
+_MAX_PART_HEADERS = 16 * 1024  # bytes of headers per part
+_MAX_FIELDS = 1024 * 1024  # bytes of non-file parts in all
 
-    parser = MultiPartParser(request.headers, request.stream(), max_files=1, max_fields=10, max_part_size=1024 * 1024)
+
+async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple[Path, str, int, str | None]:
+    """The first file part of a multipart body, streamed straight into a Spool as it arrives
+    (python-multipart's push parser): ``(path, sha256, size, filename)``. Nothing is buffered
+    whole, and the size limit holds while the body streams, also without a Content-Length."""
+    from python_multipart.exceptions import MultipartParseError
+    from python_multipart.multipart import MultipartParser, parse_options_header
+
+    hint = "send -F file=@scene.glb"
+    _, opts = parse_options_header(request.headers.get("content-type", ""))
+    boundary = opts.get(b"boundary")
+    if not boundary:
+        raise ApiError(400, f"malformed multipart body (no boundary in its Content-Type); {hint}")
+    st: dict[str, Any] = {"field": b"", "value": b"", "headers": {}, "header_bytes": 0, "in_file": False}
+    st.update(done=False, ended=False, filename=None, other=0)
+    out: Spool | None = None
+
+    def on_part_begin() -> None:
+        st.update(headers={}, header_bytes=0, in_file=False)
+
+    def on_header_field(data: bytes, start: int, end: int) -> None:
+        st["field"] += data[start:end]
+        _count_header(end - start)
+
+    def on_header_value(data: bytes, start: int, end: int) -> None:
+        st["value"] += data[start:end]
+        _count_header(end - start)
+
+    def _count_header(n: int) -> None:
+        st["header_bytes"] += n
+        if st["header_bytes"] > _MAX_PART_HEADERS:
+            raise ApiError(400, f"malformed multipart body (a part's headers exceed {_MAX_PART_HEADERS} bytes)")
+
+    def on_header_end() -> None:
+        st["headers"][st["field"].decode("latin-1").lower()] = st["value"]
+        st["field"], st["value"] = b"", b""
+
+    def on_headers_finished() -> None:
+        nonlocal out
+        _, disp = parse_options_header(st["headers"].get("content-disposition", b""))
+        if b"filename" in disp:
+            if out is not None:
+                raise ApiError(422, "the multipart body has more than one file part; upload one file per request")
+            st["in_file"], st["filename"] = True, disp[b"filename"].decode("utf-8", "replace")
+            out = Spool(folder, limit)
+
+    def on_part_data(data: bytes, start: int, end: int) -> None:
+        if st["in_file"]:
+            assert out is not None
+            out.write(memoryview(data)[start:end])
+        else:
+            st["other"] += end - start
+            if st["other"] > _MAX_FIELDS:
+                raise ApiError(413, f"the multipart body's other fields exceed {_MAX_FIELDS} bytes")
+
+    def on_part_end() -> None:
+        if st["in_file"]:
+            st["in_file"], st["done"] = False, True
+
+    def on_end() -> None:
+        st["ended"] = True
+
+    parser = MultipartParser(
+        boundary,
+        {
+            "on_part_begin": on_part_begin,
+            "on_header_field": on_header_field,
+            "on_header_value": on_header_value,
+            "on_header_end": on_header_end,
+            "on_headers_finished": on_headers_finished,
+            "on_part_data": on_part_data,
+            "on_part_end": on_part_end,
+            "on_end": on_end,
+        },
+    )
     try:
-        form = await parser.parse()
-    except (MultiPartException, ValueError, KeyError) as e:
-        raise ApiError(400, f"malformed multipart body ({e}); send -F file=@scene.glb") from None
-    for _, value in form.multi_items():
-        if hasattr(value, "read"):
-            return value
-    raise ApiError(422, "the multipart body has no file part (send -F file=@scene.glb)")
+        async for chunk in request.stream():
+            parser.write(chunk)
+        parser.finalize()
+        if not st["ended"]:
+            raise ApiError(400, f"malformed multipart body (it ends before its closing boundary); {hint}")
+        if out is None or not st["done"]:
+            raise ApiError(422, f"the multipart body has no file part ({hint})")
+        path, sha, size = out.finish()
+        return path, sha, size, st["filename"]
+    except BaseException as e:
+        if out is not None:
+            out.abort()
+        if isinstance(e, (MultipartParseError, ValueError)) and not isinstance(e, TooLarge):
+            raise ApiError(400, f"malformed multipart body ({e}); {hint}") from None
+        raise
 
 
 @router.post(
@@ -82,14 +162,8 @@ async def upload_asset(
     tmp_dir = settings.data_dir / "tmp"
     try:
         if ctype.startswith("multipart/form-data"):
-            part = await _multipart_file(request)
-            name = filename or part.filename or "upload.bin"
-
-            async def chunks() -> AsyncIterator[bytes]:
-                while chunk := await part.read(1 << 20):
-                    yield chunk
-
-            path, sha, size = await spool(chunks(), tmp_dir, limit)
+            path, sha, size, part_name = await _multipart_upload(request, tmp_dir, limit)
+            name = filename or part_name or "upload.bin"
         else:
             if not filename:
                 raise ApiError(

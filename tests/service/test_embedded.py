@@ -213,6 +213,45 @@ def test_upload_limit(tmp_path: Path) -> None:
             assert "limit of 1000 bytes" in r.json()["detail"]
             assert c.post("/v1/assets", params={"filename": "ok.bin"}, content=b"x" * 500).status_code == 201
             assert c.post("/v1/assets", content=b"x").status_code == 422
+            # multipart streams into the spool part by part: the limit holds with no
+            # Content-Length (chunked), and nothing is left behind in the spool folder
+            boundary = "b0undary"
+            ctype = {"content-type": f"multipart/form-data; boundary={boundary}"}
+
+            def body(*parts: tuple[str, str | None, bytes], close: bool = True) -> bytes:
+                out = b""
+                for name, fname, data in parts:
+                    disp = f'form-data; name="{name}"' + (f'; filename="{fname}"' if fname else "")
+                    out += f"--{boundary}\r\nContent-Disposition: {disp}\r\n\r\n".encode() + data + b"\r\n"
+                return out + (f"--{boundary}--\r\n".encode() if close else b"")
+
+            def chunked(data: bytes):  # a generator body: httpx sends it chunked
+                for i in range(0, len(data), 300):
+                    yield data[i : i + 300]
+
+            spool_dir = s.data / "tmp"
+            big = body(("file", "big.glb", b"y" * 5000))
+            r = c.post("/v1/assets", content=chunked(big), headers=ctype)
+            assert r.status_code == 413 and "limit of 1000 bytes" in r.json()["detail"], r.text
+            payload = bytes(range(256)) * 3
+            r = c.post(
+                "/v1/assets", content=chunked(body(("note", None, b"hello"), ("file", "m.bin", payload))), headers=ctype
+            )
+            assert r.status_code == 201, r.text
+            assert r.json()["filename"] == "m.bin" and r.json()["size"] == len(payload)
+            assert c.get(f"/v1/assets/{r.json()['sha256']}").content == payload
+            cases = [
+                (body(("file", "t.bin", b"z" * 100), close=False), 400, "closing boundary"),
+                (body(("note", None, b"x")), 422, "no file part"),
+                (body(("a", "a.bin", b"1"), ("b", "b.bin", b"2")), 422, "more than one file part"),
+            ]
+            for data, code, needle in cases:
+                r = c.post("/v1/assets", content=data, headers=ctype)
+                assert r.status_code == code and r.headers["content-type"] == PROBLEM, r.text
+                assert needle in r.json()["detail"]
+            r = c.post("/v1/assets", content=big, headers={"content-type": "multipart/form-data"})
+            assert r.status_code == 400 and "no boundary" in r.json()["detail"]
+            assert list(spool_dir.iterdir()) == []  # every rejected upload's spool file is gone
     finally:
         s.stop()
 

@@ -6,6 +6,10 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from microbake import dmm
+
+from ..dmm_fixtures import displacement_bary
+
 FUZZ_SECONDS = 20
 
 
@@ -14,6 +18,9 @@ def test_libfuzzer_short_run(fuzzer: Path, vectors: Path, tmp_path: Path) -> Non
     corpus.mkdir()
     for f in sorted((vectors / "bary").glob("*/*.bary")):
         shutil.copy(f, corpus / f.name)
+    # and one with packed mips, which no shared vector has (the validator's mip checks)
+    data, _ = displacement_bary(w=1, h=1, level=4)
+    (corpus / "dispc1_mips.bary").write_bytes(dmm.compress_bary(data, mips=True)[0])
     r = subprocess.run(
         [
             str(fuzzer),

@@ -66,6 +66,14 @@ def sanitizer_tools() -> Path:
 
 
 @pytest.fixture(scope="session")
+def tsan_tools() -> Path:
+    """build/tsan: threads_check with ThreadSanitizer (gcc)."""
+    build = ROOT / "build" / "tsan"
+    _cmake_build(build, "-DCMAKE_BUILD_TYPE=RelWithDebInfo", "-DMICROBAKE_TOOLS=ON", "-DMICROBAKE_TSAN=ON")
+    return build
+
+
+@pytest.fixture(scope="session")
 def fuzzer() -> Path:
     """build/fuzz/bary_fuzz: the libFuzzer target (clang-14 from Debian; make test installs it)."""
     clang = shutil.which("clang++-14") or shutil.which("clang++")

@@ -1,4 +1,5 @@
-"""The parser under ASan + UBSan (gcc): the vector verdicts, then random byte mutations."""
+"""The parser under ASan + UBSan (gcc): the vector verdicts, then random byte mutations; the
+threaded entry points under ThreadSanitizer."""
 
 from __future__ import annotations
 
@@ -48,3 +49,18 @@ def test_random_mutations_under_sanitizers(sanitizer_tools: Path, vectors: Path)
     assert r.returncode == 0, r.stderr[-4000:]
     assert "200000 mutations, no crash" in r.stdout
     assert "runtime error" not in r.stderr
+
+
+def test_threaded_entry_points_under_thread_sanitizer(tsan_tools: Path) -> None:
+    """DispC1 compress/decompress and the OMM baker at 1-4 threads: no data race reported,
+    every output equal to the one-thread one."""
+    r = subprocess.run(
+        [str(tsan_tools / "threads_check"), "2"],
+        capture_output=True,
+        text=True,
+        env={"TSAN_OPTIONS": "halt_on_error=1:second_deadlock_stack=1"},
+        timeout=600,
+    )
+    assert "WARNING: ThreadSanitizer" not in r.stderr, r.stderr[-6000:]
+    assert r.returncode == 0, r.stdout + r.stderr[-4000:]
+    assert "2 rounds, 0 differences" in r.stdout

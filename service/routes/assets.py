@@ -40,8 +40,10 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
     boundary = opts.get(b"boundary")
     if not boundary:
         raise ApiError(400, f"malformed multipart body (no boundary in its Content-Type); {hint}")
+    # parser state: the current header, the current part's headers and whether it is the
+    # file, the closing boundary seen, bytes of other fields; `out` holds the file part
     st: dict[str, Any] = {"field": b"", "value": b"", "headers": {}, "header_bytes": 0, "in_file": False}
-    st.update(done=False, ended=False, filename=None, other=0)
+    st.update(ended=False, filename=None, other=0)
     out: Spool | None = None
 
     def on_part_begin() -> None:
@@ -82,10 +84,6 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             if st["other"] > _MAX_FIELDS:
                 raise ApiError(413, f"the multipart body's other fields exceed {_MAX_FIELDS} bytes")
 
-    def on_part_end() -> None:
-        if st["in_file"]:
-            st["in_file"], st["done"] = False, True
-
     def on_end() -> None:
         st["ended"] = True
 
@@ -98,7 +96,6 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             "on_header_end": on_header_end,
             "on_headers_finished": on_headers_finished,
             "on_part_data": on_part_data,
-            "on_part_end": on_part_end,
             "on_end": on_end,
         },
     )
@@ -108,7 +105,7 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
         parser.finalize()
         if not st["ended"]:
             raise ApiError(400, f"malformed multipart body (it ends before its closing boundary); {hint}")
-        if out is None or not st["done"]:
+        if out is None:
             raise ApiError(422, f"the multipart body has no file part ({hint})")
         path, sha, size = out.finish()
         return path, sha, size, st["filename"]

@@ -256,8 +256,7 @@ def _mip_indices(level: int, layout: str) -> npt.NDArray[np.intp]:
     """Positions, in a level-``level`` triangle's values, of the MIP_LEVEL vertices in bird order."""
     step = 1 << (level - MIP_LEVEL)
     index = grid.umajor_vertex_index if layout == "umajor" else grid.bird_vertex_index
-    corners = [grid.bird_vertex(i, MIP_LEVEL) for i in range(grid.vertex_count(MIP_LEVEL))]
-    return np.array([index(u * step, v * step, level) for u, v in corners], dtype=np.intp)
+    return np.array([index(u * step, v * step, level) for u, v in grid.bird_vertices_table(MIP_LEVEL)], dtype=np.intp)
 
 
 def mip_values(

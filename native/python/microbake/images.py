@@ -47,9 +47,9 @@ def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alph
     p = str(path)
     if not Path(p).is_file():
         raise ImageError(f"cannot read texture {p}: no such file")
-    # Only alpha is read, and associating it with the colours (OpenImageIO's default for PNG,
-    # TGA and TIFF data stored unassociated) never changes alpha itself: skip that pass. A
-    # 1024^2 RGBA PNG then loads in 21 ms instead of 37 ms here, the alpha identical.
+    # Only alpha is read, and associating the colours with it (what OpenImageIO does by
+    # default on reading unassociated data, such as PNG's) never changes alpha itself: skip
+    # that pass. A 1024^2 RGBA PNG then loads in 21 ms instead of 37 ms here, alpha identical.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     buf = oiio.ImageBuf(p, 0, 0, config)

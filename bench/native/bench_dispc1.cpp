@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
   for (int round = 0; round < rounds; ++round) {
     const auto t0 = std::chrono::steady_clock::now();
     for (uint32_t b = 0; b < blocks; ++b) {
-      dispc1::decode_block(dispc1::BlockFormat::Lvl5Pack1024, &data[size_t(b) * 128], dec);
+      dispc1::decode_block(dispc1::BlockFormat::Lvl5Pack1024, 5, &data[size_t(b) * 128], dec);
       sink += dec[b % count];
     }
     best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / blocks);

@@ -444,15 +444,16 @@ NB_MODULE(_native, m) {
   // ---- DispC1 ----
   m.def(
       "dispc1_decode_block",
-      [](uint32_t format, Bytes block) {
+      [](uint32_t format, Bytes block, uint32_t level) {
         const auto f = check_format(format);
+        check_level(level, dispc1::block_level(f));
         if (block.shape(0) != dispc1::block_bytes(f)) throw nb::value_error("block has the wrong size for its format");
-        std::vector<uint16_t> out(mb::vertex_count(dispc1::block_level(f)));
-        dispc1::decode_block(f, block.data(), out.data());
+        std::vector<uint16_t> out(mb::vertex_count(level));
+        dispc1::decode_block(f, level, block.data(), out.data());
         const size_t n = out.size();
         return owned_array(std::move(out), {n});
       },
-      "format"_a, "block"_a);
+      "format"_a, "block"_a, "level"_a);
   m.def(
       "dispc1_encode_block",
       [](uint32_t format, uint32_t level, U16 ref, uint32_t strategy) {

@@ -19,15 +19,57 @@ struct BitReader {
   }
 };
 
+// Bits decode_block(f, level) reads, one bit per stream bit.
+struct ReadMask {
+  uint8_t bits[128];
+};
+constexpr ReadMask make_mask(BlockFormat f, uint32_t level) {
+  ReadMask m{};
+  const FormatCode& fc = detail::format_code(f, level);
+  auto mark = [&m](uint32_t pos, uint32_t width) {
+    for (uint32_t b = pos; b < pos + width; ++b) m.bits[b >> 3] = uint8_t(m.bits[b >> 3] | (1u << (b & 7)));
+  };
+  const uint32_t count = vertex_count(level < fc.level ? level : fc.level);
+  for (uint32_t i = 0; i < count; ++i) mark(fc.v[i].bit, fc.v[i].width);
+  for (uint32_t l = 0; l <= fc.level && l <= level; ++l)
+    if (fc.shift_width[l])
+      for (uint32_t t = 0; t < 4; ++t) mark(fc.shift_bit[l][t], fc.shift_width[l]);
+  return m;
+}
+// per format, levels 0..F
+inline constexpr ReadMask kMaskLvl3[4] = {
+    make_mask(BlockFormat::Lvl3Pack512, 0), make_mask(BlockFormat::Lvl3Pack512, 1),
+    make_mask(BlockFormat::Lvl3Pack512, 2), make_mask(BlockFormat::Lvl3Pack512, 3)};
+inline constexpr ReadMask kMaskLvl4[5] = {
+    make_mask(BlockFormat::Lvl4Pack1024, 0), make_mask(BlockFormat::Lvl4Pack1024, 1),
+    make_mask(BlockFormat::Lvl4Pack1024, 2), make_mask(BlockFormat::Lvl4Pack1024, 3),
+    make_mask(BlockFormat::Lvl4Pack1024, 4)};
+inline constexpr ReadMask kMaskLvl5[6] = {
+    make_mask(BlockFormat::Lvl5Pack1024, 0), make_mask(BlockFormat::Lvl5Pack1024, 1),
+    make_mask(BlockFormat::Lvl5Pack1024, 2), make_mask(BlockFormat::Lvl5Pack1024, 3),
+    make_mask(BlockFormat::Lvl5Pack1024, 4), make_mask(BlockFormat::Lvl5Pack1024, 5)};
+
 }  // namespace
 
-void decode_block(BlockFormat f, const uint8_t* block, uint16_t* out) {
-  const FormatCode& fc = detail::format_code(f);
+uint32_t first_unread_bit(BlockFormat f, uint32_t level, const uint8_t* block) {
+  const uint32_t fl = block_level(f);
+  if (level > fl) level = fl;
+  const ReadMask& m = f == BlockFormat::Lvl3Pack512    ? kMaskLvl3[level]
+                      : f == BlockFormat::Lvl4Pack1024 ? kMaskLvl4[level]
+                                                       : kMaskLvl5[level];
+  for (uint32_t i = 0; i < block_bytes(f); ++i)
+    if (const uint32_t extra = block[i] & ~m.bits[i]) return 8 * i + uint32_t(__builtin_ctz(extra));
+  return UINT32_MAX;
+}
+
+void decode_block(BlockFormat f, uint32_t level, const uint8_t* block, uint16_t* out) {
+  const FormatCode& fc = detail::format_code(f, level);  // below F: the sub-level rule's shifts
+  const uint32_t count = vertex_count(level < fc.level ? level : fc.level);
   BitReader r;
   std::memcpy(r.buf, block, fc.bytes);
   std::memset(r.buf + fc.bytes, 0, sizeof(r.buf) - fc.bytes);
   if (f == BlockFormat::Lvl3Pack512) {
-    for (uint32_t i = 0; i < fc.count; ++i) out[i] = uint16_t(r.get(11 * i, 11));
+    for (uint32_t i = 0; i < count; ++i) out[i] = uint16_t(r.get(11 * i, 11));
     return;
   }
   uint32_t shift[6][4] = {};
@@ -35,7 +77,7 @@ void decode_block(BlockFormat f, const uint8_t* block, uint16_t* out) {
     if (fc.shift_width[l])
       for (uint32_t t = 0; t < 4; ++t) shift[l][t] = r.get(fc.shift_bit[l][t], fc.shift_width[l]);
   for (uint32_t i = 0; i < 3; ++i) out[i] = uint16_t(r.get(11 * i, 11));
-  for (uint32_t i = 3; i < fc.count; ++i) {
+  for (uint32_t i = 3; i < count; ++i) {
     const detail::VertexCode& c = fc.v[i];
     const uint32_t sign = 1u << (c.width - 1);
     const uint32_t corr = (r.get(c.bit, c.width) ^ sign) - sign;  // two's complement, as uint32
@@ -50,13 +92,12 @@ void decode_triangle(BlockFormat f, uint32_t level, const uint8_t* data, Layout 
   uint16_t bird[detail::kMaxBlockValues];
   uint16_t block[detail::kMaxBlockValues];
   if (level <= fl) {
-    decode_block(f, data, block);
-    std::memcpy(bird, block, count * sizeof(uint16_t));  // the level-L values are a prefix
+    decode_block(f, level, data, bird);  // the level-L values are a prefix of the block's slots
   } else {
     const detail::SplitMap& m = *detail::split_map(level, fl);
     const uint32_t bytes = block_bytes(f);
     for (uint32_t k = 0; k < m.blocks; ++k) {
-      decode_block(f, data + size_t(k) * bytes, block);
+      decode_block(f, fl, data + size_t(k) * bytes, block);
       for (uint32_t i = 0; i < m.per_block; ++i) bird[m.base[k][i]] = block[i];
     }
   }

@@ -4,7 +4,9 @@
 // the three shifts below the reference one and keeps the least squared error; if that changes
 // anything, the reference encoding is computed too and the better of the two is returned, so
 // its error is never larger. Decisions for an edge type depend only on that edge's values,
-// which keeps neighbours that share an edge decoding it identically.
+// which keeps neighbours that share an edge decoding it identically. A sub-level block (level
+// below the format's) is coded with the table of the shift fields NVIDIA's decoder reads for
+// that level (dispc1_tables.h), so its shifts fit those fields and it decodes as computed.
 #include <climits>
 #include <cstdlib>
 #include <cstring>
@@ -464,7 +466,7 @@ namespace detail {
 uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
                               uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted) {
   *aborted = false;
-  return encode_strategy(format_code(f), level, bird, strategy, data, decoded, block_budget, aborted);
+  return encode_strategy(format_code(f, level), level, bird, strategy, data, decoded, block_budget, aborted);
 }
 }  // namespace detail
 
@@ -472,7 +474,8 @@ uint64_t encode_block(BlockFormat f, uint32_t level, const uint16_t* ref, Strate
                       uint16_t* decoded) {
   uint16_t dec[kMaxBlockValues];
   bool aborted = false;
-  const uint64_t sse = encode_strategy(detail::format_code(f), level, ref, strategy, block, dec, UINT64_MAX, &aborted);
+  const uint64_t sse =
+      encode_strategy(detail::format_code(f, level), level, ref, strategy, block, dec, UINT64_MAX, &aborted);
   if (decoded) std::memcpy(decoded, dec, vertex_count(level) * sizeof(uint16_t));
   return sse;
 }
@@ -488,7 +491,8 @@ uint64_t encode_triangle(BlockFormat f, uint32_t level, const uint16_t* ref, Lay
     for (uint32_t i = 0; i < count; ++i) bird[order[i]] = ref[i];
   }
   bool aborted = false;
-  const uint64_t sse = encode_strategy(detail::format_code(f), level, bird, strategy, data, out, UINT64_MAX, &aborted);
+  const uint64_t sse =
+      encode_strategy(detail::format_code(f, level), level, bird, strategy, data, out, UINT64_MAX, &aborted);
   if (decoded) {
     if (layout == Layout::BirdCurve) {
       std::memcpy(decoded, out, count * sizeof(uint16_t));

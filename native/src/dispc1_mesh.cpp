@@ -73,9 +73,18 @@ struct Formats {
 };
 
 // Allowed formats for a level, fewest bytes first; on equal size the one with more bits
-// per level (the lower block level) first.
+// per level (the lower block level) first. A sub-level block (block level above the
+// triangle's) only where the triangle's own-level format (lvl3 for levels 0..3, lvl4 for 4) is
+// not allowed: it never beats that format (same or more bytes, narrower fields, fewer shifts);
+// and of two sub-level formats of equal size only the one with the wider fields.
 Formats format_order(uint32_t level, uint32_t allowed) {
   Formats f{};
+  const uint32_t own = level <= 3 ? 1u : level == 4 ? 2u : 3u;
+  if (allowed & (1u << own)) {
+    for (uint32_t b = own + 1; b <= 3; ++b) allowed &= ~(1u << b);
+  } else if (level <= 3 && (allowed & 4u)) {
+    allowed &= ~8u;  // lvl4 below level 4 has the wider corrections of the two
+  }
   for (uint32_t b = 1; b <= 3; ++b)
     if (allowed & (1u << b)) f.order[f.count++] = BlockFormat(b);
   std::stable_sort(f.order, f.order + f.count, [level](BlockFormat a, BlockFormat b) {

@@ -44,7 +44,10 @@ constexpr uint8_t block_vertex_type(uint32_t u, uint32_t v, uint32_t n) {
   return 0;
 }
 
-constexpr FormatCode make_format(uint32_t format) {
+// `sub_level` < F: the table of a sub-level block (dispc1.md, "Sub-level blocks"): the same
+// corrections, with the shift fields NVIDIA's decoder reads for a triangle of that level (lvl4's
+// for level 4, none below); every other shift is 0.
+constexpr FormatCode make_format(uint32_t format, uint32_t sub_level = 5) {
   FormatCode fc{};
   const uint32_t f = format + 2, n = 1u << f;
   fc.level = f;
@@ -60,12 +63,14 @@ constexpr FormatCode make_format(uint32_t format) {
       {{}, {}, {54, 56, 58, 60}, {42, 45, 48, 51}, {26, 30, 34, 38}, {10, 14, 18, 22}},
   };
   const uint32_t s = 8 * fc.bytes - 64;
+  // shifts by the triangle's level: its own format's below F only at level 4 (lvl4's fields)
+  const uint32_t shifts_of = sub_level >= f ? format : sub_level == 4 ? 2 : 0;
   for (uint32_t l = 0; l < 6; ++l) {
     fc.width[l] = kWidth[format - 1][l];
     fc.start[l] = kStart[format - 1][l];
-    fc.shift_width[l] = kShiftWidth[format - 1][l];
+    fc.shift_width[l] = shifts_of ? kShiftWidth[shifts_of - 1][l] : 0;
     for (uint32_t t = 0; t < 4; ++t)
-      fc.shift_bit[l][t] = uint16_t(fc.shift_width[l] ? s + kShiftBit[format - 1][l][t] : 0);
+      fc.shift_bit[l][t] = uint16_t(fc.shift_width[l] ? s + kShiftBit[shifts_of - 1][l][t] : 0);
   }
   for (uint32_t u = 0; u <= n; ++u)
     for (uint32_t v = 0; u + v <= n; ++v) {
@@ -107,8 +112,18 @@ constexpr FormatCode make_format(uint32_t format) {
 
 inline constexpr FormatCode kFormats[3] = {make_format(1), make_format(2), make_format(3)};
 
+// Sub-level tables: lvl4 at levels 0..3, lvl5 at level 4, lvl5 at levels 0..3.
+inline constexpr FormatCode kSubFormats[3] = {make_format(2, 3), make_format(3, 4), make_format(3, 3)};
+
 constexpr const FormatCode& format_code(BlockFormat f) {
   return kFormats[uint32_t(f) - 1];
+}
+
+// The table a block of format f decodes by in a triangle of `level` (level < F: sub-level).
+constexpr const FormatCode& format_code(BlockFormat f, uint32_t level) {
+  if (f == BlockFormat::Lvl3Pack512 || level >= block_level(f)) return kFormats[uint32_t(f) - 1];
+  if (f == BlockFormat::Lvl4Pack1024) return kSubFormats[0];
+  return level == 4 ? kSubFormats[1] : kSubFormats[2];
 }
 
 // bird index of each u-major vertex, per level 0..5

@@ -13,6 +13,14 @@ from .dispc1_vectors import read_blocks, read_mesh
 
 ENC = ["enc_fmt1_L0", "enc_fmt1_L1", "enc_fmt1_L2", "enc_fmt1_L3", "enc_fmt2_L4", "enc_fmt3_L5"]
 DEC = ["dec_random_fmt1_L3", "dec_random_fmt2_L4", "dec_random_fmt3_L5"]
+# blocks decoded to a level below their format's (NVIDIA's sub-level rule, dispc1.md)
+SUBLEVEL = [
+    "dec_sublevel_fmt2_L2",
+    "dec_sublevel_fmt2_L3",
+    "dec_sublevel_fmt3_L2",
+    "dec_sublevel_fmt3_L3",
+    "dec_sublevel_fmt3_L4",
+]
 MESH = ["mesh_banded_smooth_default", "mesh_banded_detail_default", "mesh_L4_detail_nolosslessedges"]
 
 
@@ -21,24 +29,26 @@ def vdir(vectors: Path) -> Path:
 
 
 def test_every_vector_file_is_covered(vectors: Path) -> None:
-    assert {p.stem for p in vdir(vectors).glob("*.bin")} == set(ENC + DEC + MESH)
+    assert {p.stem for p in vdir(vectors).glob("*.bin")} == set(ENC + DEC + SUBLEVEL + MESH)
 
 
-@pytest.mark.parametrize("name", ENC + DEC)
+@pytest.mark.parametrize("name", ENC + DEC + SUBLEVEL)
 def test_decoder_is_bit_exact(vectors: Path, name: str) -> None:
     f = read_blocks(vdir(vectors) / f"{name}.bin")
     assert f.records
+    if name in SUBLEVEL:
+        assert f.level < dispc1.block_level(f.format)
     umajor_to_bird = grid.umajor_to_bird_table(f.level)
     for k, r in enumerate(f.records):
         got = dispc1.decode_triangle(f.format, f.level, r.block, layout="umajor")
         assert np.array_equal(got, r.decoded), (name, k, r.tag)
         # the block decoder, bird order, agrees with the triangle decoder
-        bird = dispc1.decode_block(f.format, r.block)
+        bird = dispc1.decode_block(f.format, r.block, f.level)
         assert np.array_equal(bird[umajor_to_bird], r.decoded), (name, k)
 
 
 def test_random_blocks_include_every_tag(vectors: Path) -> None:
-    for name in DEC:
+    for name in DEC + SUBLEVEL:
         tags = {r.tag for r in read_blocks(vdir(vectors) / f"{name}.bin").records}
         assert tags == {0, 1, 2, 3}, name
 

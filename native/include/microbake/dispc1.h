@@ -50,11 +50,19 @@ enum class Layout : uint32_t { UMajor = 1, BirdCurve = 2 };
 enum class Strategy : uint32_t { Reference = 0, Optimized = 1 };
 
 // ---- block codec ----------------------------------------------------------------------
-// Decodes one block (block_bytes(f) bytes) into vertex_count(block_level(f)) values, bird order.
-void decode_block(BlockFormat f, const uint8_t* block, uint16_t* values);
+// The first set bit of a block that decode_block(f, level) does not read (reserved bits and,
+// below the block level, the fields of finer levels and of shifts the level does not read), or
+// UINT32_MAX when every set bit is read. Encoders write zeros there.
+uint32_t first_unread_bit(BlockFormat f, uint32_t level, const uint8_t* block);
+
+// Decodes one block (block_bytes(f) bytes) of a triangle of `level` (<= block_level(f)) into
+// vertex_count(level) values, bird order. Below the block level it follows NVIDIA's sub-level
+// rule (dispc1.md): the format's corrections, the shift fields chosen by `level`.
+void decode_block(BlockFormat f, uint32_t level, const uint8_t* block, uint16_t* values);
 
 // Encodes the vertex_count(level) values `ref` (bird order, level <= block_level(f), values
-// <= 2047) into one block of block_bytes(f) bytes. Writes the decoded values
+// <= 2047) into one block of block_bytes(f) bytes (below the block level: shifts that fit the
+// fields decode_block reads for `level`, zeros elsewhere). Writes the decoded values
 // (vertex_count(level)) to `decoded` if not null. Returns the sum of squared errors.
 uint64_t encode_block(BlockFormat f, uint32_t level, const uint16_t* ref, Strategy strategy, uint8_t* block,
                       uint16_t* decoded);

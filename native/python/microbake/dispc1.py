@@ -107,9 +107,14 @@ def _call(fn: Any, *args: Any) -> Any:
         raise DispC1Error(str(e)) from None
 
 
-def decode_block(fmt: int, block: bytes) -> npt.NDArray[np.uint16]:
-    """All ``vertex_count(block_level(fmt))`` values of one block, bird order."""
-    return _call(_native.dispc1_decode_block, int(fmt), np.frombuffer(block, np.uint8))  # type: ignore[no-any-return]
+def decode_block(fmt: int, block: bytes, level: int | None = None) -> npt.NDArray[np.uint16]:
+    """The ``vertex_count(level)`` values of one block, bird order (``level`` defaults to the block level).
+
+    Below the block level the block decodes by NVIDIA's sub-level rule: the format's corrections
+    with the shift fields chosen by ``level`` (``shared/spec/dispc1.md``, "Sub-level blocks").
+    """
+    lv = block_level(fmt) if level is None else int(level)
+    return _call(_native.dispc1_decode_block, int(fmt), np.frombuffer(block, np.uint8), lv)  # type: ignore[no-any-return]
 
 
 def encode_block(

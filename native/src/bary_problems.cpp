@@ -63,6 +63,9 @@ const char* problem_code_name(ProblemCode code) {
     case ProblemCode::MipsElementFormat: return "mips_element_format";
     case ProblemCode::MipsRange: return "mips_range";
     case ProblemCode::MipsLevel: return "mips_level";
+    case ProblemCode::NoTriangles: return "no_triangles";
+    case ProblemCode::SubLevelBits: return "sublevel_bits";
+    case ProblemCode::MinMaxDecoded: return "minmax_decoded";
   }
   return "unknown";
 }
@@ -297,6 +300,24 @@ size_t format_problem(const Problem& p, char* out, size_t capacity) {
     case ProblemCode::MipsLevel:
       n = std::snprintf(out, capacity,
                         "triangle %lld: mip level %" PRIu64 " is not below the triangle's level %" PRIu64, t, v, e);
+      break;
+    case ProblemCode::NoTriangles:
+      n = std::snprintf(out, capacity,
+                        "the file holds no triangle; NVIDIA's loader rejects an empty Triangles property (nothing to "
+                        "store: e.g. every opacity triangle became a special index)");
+      break;
+    case ProblemCode::SubLevelBits:
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: its lvl%" PRIu64 " block decoded at level %" PRIu64 " has bit %" PRIu64
+                        " set, which the decoder does not read there (shifts below the block level come from the "
+                        "fields of the triangle's level: the writer meant other shifts than a renderer uses)",
+                        t, (e >> 8) + 2, e & 0xFF, v);
+      break;
+    case ProblemCode::MinMaxDecoded:
+      n = std::snprintf(out, capacity,
+                        "triangle %lld: TriangleMinMaxs gives [%" PRIu64 ", %" PRIu64
+                        "] but its decoded values span [%" PRIu64 ", %" PRIu64 "]",
+                        t, v >> 16, v & 0xFFFF, e >> 16, e & 0xFFFF);
       break;
     default: n = std::snprintf(out, capacity, "unknown problem %u", unsigned(p.code)); break;
   }

@@ -8,6 +8,7 @@
 
 #include "microbake/bary.h"
 #include "microbake/bird_curve.h"
+#include "microbake/dispc1.h"
 
 namespace microbake::bary {
 namespace {
@@ -137,9 +138,11 @@ class Validator {
   Problem* out_;
   size_t cap_;
   size_t n_ = 0;
+  size_t errors_ = 0;  // problems of Severity::Error so far
 
   void add(ProblemCode code, int32_t property = kNone, uint64_t value = 0, uint64_t expected = 0, int64_t group = -1,
            int64_t triangle = -1, int32_t table_index = kNone) {
+    if (severity_of(code) == Severity::Error) ++errors_;
     if (n_ < cap_) {
       Problem& p = out_[n_];
       p.code = code;
@@ -417,6 +420,7 @@ class Validator {
     const uint64_t tris = array_count(StdProperty::Triangles);
     L_.group_count = groups;
     L_.triangle_count = tris;
+    if (has(StdProperty::Triangles) && tris == 0) add_at(ProblemCode::NoTriangles, StdProperty::Triangles);
     const uint64_t hist = array_count(StdProperty::HistogramEntries);
     const uint64_t ghist = array_count(StdProperty::GroupHistograms);
     const uint64_t mhist = array_count(StdProperty::MeshHistogramEntries);
@@ -437,6 +441,72 @@ class Validator {
     mips(tmips, tris, gmips, groups);
     min_maxs(tris);
     mesh_properties(groups, tris);
+    if (errors_ == 0) decoded_values(groups, tris);
+  }
+
+  // On a file NVIDIA accepts: decodes every displacement triangle (R11 values: DispC1, pack16,
+  // packed_align32) to check its TriangleMinMaxs entry against the decoded values, and every
+  // DispC1 block below its format's level for set bits its decoder does not read. Reports the
+  // first offending triangle of each kind.
+  void decoded_values(uint64_t groups, uint64_t tris) {
+    const ValuesInfo& vi = L_.values_info;
+    const bool r11 = fmt_ == kDispC1 || (fmt_ == kR11Pack16 && vi.value_byte_size == 2) || fmt_ == kR11Packed;
+    if (!r11 || vi.value_frequency != uint32_t(ValueFrequency::PerVertex)) return;
+    const auto mp = StdProperty::TriangleMinMaxs;
+    const ElementInfo& me = L_.element_info[uint32_t(mp)];
+    const bool check_min_max = has(mp) && me.element_format == kR11Pack16 && me.element_byte_size == 2 &&
+                               uint64_t(me.element_count) == 2 * tris && span(mp).payload_length >= 4 * tris;
+    const uint8_t* values = d_ + span(StdProperty::Values).payload_offset;
+    bool want_min_max = check_min_max, want_bits = fmt_ == kDispC1;
+    uint16_t dec[561];
+    for (uint64_t g = 0; g < groups && (want_min_max || want_bits); ++g) {
+      const Group gr = element<Group>(StdProperty::Groups, g);
+      const uint64_t tl = std::min<uint64_t>(uint64_t(gr.triangle_first) + gr.triangle_count, tris);
+      for (uint64_t t = gr.triangle_first; t < tl && (want_min_max || want_bits); ++t) {
+        const Triangle tr = element<Triangle>(StdProperty::Triangles, t);
+        const uint32_t level = tr.subdiv_level;
+        if (level > 5) continue;  // above DispC1's range: reported, nothing to decode
+        const uint32_t n = vertex_count(level);
+        if (fmt_ == kDispC1) {
+          const auto f = dispc1::BlockFormat(tr.block_format);
+          const uint8_t* at = values + gr.value_first + tr.values_offset;
+          if (want_min_max) dispc1::decode_triangle(f, level, at, dispc1::Layout::BirdCurve, dec);
+          if (want_bits && level < dispc1::block_level(f)) {
+            const uint32_t bit = dispc1::first_unread_bit(f, level, at);
+            if (bit != UINT32_MAX) {
+              add(ProblemCode::SubLevelBits, int32_t(StdProperty::Values), bit, uint64_t(f) << 8 | level, int64_t(g),
+                  int64_t(t), span(StdProperty::Values).table_index);
+              want_bits = false;
+            }
+          }
+        } else if (!want_min_max) {
+          continue;
+        } else if (fmt_ == kR11Pack16) {
+          std::memcpy(dec, values + 2 * (uint64_t(gr.value_first) + tr.values_offset), 2 * size_t(n));
+        } else {  // packed_align32: 11-bit values LSB-first from the triangle's byte offset
+          const uint8_t* at = values + uint64_t(gr.value_first) * vi.value_byte_size + tr.values_offset;
+          for (uint32_t i = 0; i < n; ++i) {
+            uint32_t x = 0;
+            for (uint32_t b = 0; b < 11; ++b) {
+              const uint32_t bit = 11 * i + b;
+              x |= uint32_t((at[bit >> 3] >> (bit & 7)) & 1u) << b;
+            }
+            dec[i] = uint16_t(x);
+          }
+        }
+        if (!want_min_max) continue;
+        uint16_t lo = 2047, hi = 0;
+        for (uint32_t i = 0; i < n; ++i) lo = std::min(lo, dec[i]), hi = std::max(hi, dec[i]);
+        uint16_t flo, fhi;
+        std::memcpy(&flo, d_ + span(mp).payload_offset + 4 * t, 2);
+        std::memcpy(&fhi, d_ + span(mp).payload_offset + 4 * t + 2, 2);
+        if (flo != lo || fhi != hi) {
+          add(ProblemCode::MinMaxDecoded, int32_t(mp), uint64_t(flo) << 16 | fhi, uint64_t(lo) << 16 | hi, int64_t(g),
+              int64_t(t), span(mp).table_index);
+          want_min_max = false;
+        }
+      }
+    }
   }
 
   void histogram_ranges(StdProperty p, uint64_t ranges, uint64_t entries) {

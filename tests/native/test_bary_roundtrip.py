@@ -8,9 +8,18 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from microbake import bary, grid
+from microbake import bary, dispc1, grid
 
 F = bary.Format
+
+
+def min_max(kind: str, values: np.ndarray, group: tuple[Any, ...], tri: tuple[int, int, int]) -> tuple[int, int]:
+    offset, level, fmt = tri
+    if kind == "dispc1":
+        tv = dispc1.decode_triangle(fmt, level, values[group[2] + offset :].tobytes())
+    else:
+        tv = values[group[2] + offset : group[2] + offset + grid.vertex_count(level)]
+    return int(tv.min()), int(tv.max())
 
 
 @st.composite
@@ -63,6 +72,12 @@ def displacement_files(draw: st.DrawFn) -> dict[str, Any]:
         values = rng.random(value_total, dtype=np.float32)
     elif kind == "r16":
         values = rng.integers(0, 65536, value_total, dtype=np.uint16)
+    elif kind == "dispc1":  # real blocks of random values: zeros where the decoder reads nothing
+        values = np.zeros(value_total, dtype=np.uint8)
+        for g in groups:
+            for o, lv, bf in tris[g[0] : g[0] + g[1]]:
+                block, _, _ = dispc1.encode_triangle(bf, lv, rng.integers(0, 2048, grid.vertex_count(lv)))
+                values[g[2] + o : g[2] + o + len(block)] = np.frombuffer(block, np.uint8)
     else:
         values = rng.integers(0, 256, value_total, dtype=np.uint8)
     args: dict[str, Any] = dict(
@@ -71,9 +86,13 @@ def displacement_files(draw: st.DrawFn) -> dict[str, Any]:
     if kind in ("dispc1", "opac1") or draw(st.booleans()):
         args["histogram_entries"], args["group_histograms"] = hist, ghist
     if draw(st.booleans()) and kind not in ("opac1",):
-        mm = rng.integers(0, 256 if kind == "r8" else 2048, (len(tris), 2))
-        mm.sort(axis=1)
-        args["min_maxs"] = mm if kind in ("r11", "dispc1") else mm.astype(values.dtype)
+        if kind in ("r11", "dispc1"):  # checked against the (decoded) values
+            mm = np.array([min_max(kind, values, g, t) for g in groups for t in tris[g[0] : g[0] + g[1]]])
+            args["min_maxs"] = mm.reshape(-1, 2)
+        else:
+            mm = rng.integers(0, 256 if kind == "r8" else 2048, (len(tris), 2))
+            mm.sort(axis=1)
+            args["min_maxs"] = mm.astype(values.dtype)
     if draw(st.booleans()):
         args["extra"] = [((1, 2, 3, draw(st.integers(0, 9))), draw(st.binary(max_size=9)))]
     return args

@@ -265,6 +265,7 @@ enum class ProblemCode : uint16_t {
   GroupBiasScale = 41,           // direction bounds present, group bias.r != 0 or scale.r != 1
   ValueByteSize = 42,            // valueByteSize does not match the value format
   MipsCount = 43,                // mip tables whose counts do not match triangles / groups
+  NoTriangles = 44,              // Triangles holds no triangle (NVIDIA rejects an empty file)
   // stricter checks (Severity::Strict; NVIDIA accepts these files)
   TrailingBytes = 60,            // bytes after totalByteSize
   HistogramCount = 61,           // histogram counts != the group's (level, format) counts
@@ -284,8 +285,10 @@ enum class ProblemCode : uint16_t {
   FormatLevel = 75,              // DispC1 level above 5 or OpaC1 level above 12
   ValueFormatUnknown = 76,       // a value format outside the list in bary.md
   MipsElementFormat = 77,        // UncompressedMips not R11_unorm_packed_align32 with element size 1
-  MipsRange = 78,  // a mip outside its group's mip bytes, unaligned, or overlapping; a group's outside the data
-  MipsLevel = 79,  // a triangle's mip level not below the triangle's level
+  MipsRange = 78,      // a mip outside its group's mip bytes, unaligned, or overlapping; a group's outside the data
+  MipsLevel = 79,      // a triangle's mip level not below the triangle's level
+  SubLevelBits = 80,   // a DispC1 block below its format's level with set bits its decoder does not read
+  MinMaxDecoded = 81,  // TriangleMinMaxs not the min and max of the triangle's (decoded) values
 };
 
 enum class Severity : uint8_t {

@@ -103,6 +103,32 @@ def run_case(n: int, level: int, kind: str, repeat: int) -> dict[str, Any]:
     return row
 
 
+def mixed_levels(repeat: int) -> list[dict[str, Any]]:
+    """Column bands of levels on a 16x16 grid: bytes and quality of both strategies, one gate."""
+    rows = []
+    for bands in ([3, 4, 5, 5, 4, 3], [3, 4, 5, 4], [4, 5]):
+        indices = quad_grid(16)
+        levels = np.array([bands[(t // 2) % 16 % len(bands)] for t in range(len(indices))])
+        for kind in ("smooth", "detail", "noise"):
+            per = {lv: values_for(indices, 16, lv, kind).reshape(len(indices), -1) for lv in set(levels.tolist())}
+            values = np.concatenate([per[int(lv)][t] for t, lv in enumerate(levels)])
+            row: dict[str, Any] = {"bands": bands, "data": kind, "min_psnr": 50}
+            for strategy in ("reference", "optimized"):
+                t, out = timed(
+                    lambda s=strategy, i=indices, lv=levels, v=values: dispc1.compress_mesh(
+                        i, lv, v, min_psnr=50, strategy=s
+                    ),
+                    repeat,
+                )
+                st = dispc1.stats(values, out.decoded, levels, len(out.data), out.block_formats)
+                row[f"{strategy}_bytes"] = len(out.data)
+                row[f"{strategy}_psnr"] = st["psnr"]
+                row[f"{strategy}_max_error"] = st["max_error"]
+                row[f"{strategy}_mutri_s"] = int((4**levels).sum()) / t / 1e6
+            rows.append(row)
+    return rows
+
+
 def mesh_vectors(repeat: int) -> list[dict[str, Any]]:
     sys.path.insert(0, str(ROOT))
     from tests.native.dispc1_vectors import read_mesh
@@ -157,11 +183,16 @@ def main() -> None:
                     f"B/µtri ref {r['reference_bytes_per_mutri']:.4f} opt {r['optimized_bytes_per_mutri']:.4f}",
                     flush=True,
                 )
+    mixed = mixed_levels(repeat)
+    for m in mixed:
+        ref = f"{m['reference_bytes']} B {m['reference_psnr'] or float('inf'):.2f} dB max {m['reference_max_error']}"
+        opt = f"{m['optimized_bytes']} B {m['optimized_psnr'] or float('inf'):.2f} dB max {m['optimized_max_error']}"
+        print(f"16x16 levels {m['bands']} {m['data']:6}  reference {ref}  optimized {opt}", flush=True)
     vec = mesh_vectors(repeat)
     for v in vec:
         print(v)
     if args.json:
-        args.json.write_text(json.dumps({"grids": rows, "vectors": vec}, indent=2))
+        args.json.write_text(json.dumps({"grids": rows, "mixed_levels": mixed, "vectors": vec}, indent=2))
 
 
 if __name__ == "__main__":

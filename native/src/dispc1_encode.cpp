@@ -360,12 +360,20 @@ void finish(const FormatCode& fc, uint32_t level, LevelState& st) {
 
 enum class Rule { Reference, Optimized, BestOfBoth };
 
+// What BestOfBoth knows of the reference rule's encoding when it kept another one.
+struct ReferenceOut {
+  uint16_t* dec;      // receives the reference's decoded values (bird order), or nullptr
+  bool done = false;  // dec holds them
+  bool over = false;  // the reference went past the budget
+};
+
 // Encodes levels 0..level of one block into w; returns the sum of squared errors.
 // Optimized: the optimized rule alone (*diverged tells whether it departed from the
 // reference). BestOfBoth: when the optimized rule departs, the reference is continued from the
-// level where they part, and the better of the two is kept (ties: the reference).
+// level where they part, and the better of the two is kept (ties: the reference); *diverged
+// tells whether what it kept differs from the reference's.
 uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w,
-                       uint16_t* dec, bool* diverged, uint64_t budget, bool* aborted) {
+                       uint16_t* dec, bool* diverged, uint64_t budget, bool* aborted, ReferenceOut* ref_out) {
   LevelState st;
   std::memset(st.w.buf, 0, sizeof(st.w.buf));
   for (uint32_t i = 0; i < 3; ++i) {
@@ -383,11 +391,17 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
     fork.shifts[0][0] = 0;
     // The reference's error so far is a lower bound of its total: if the optimized total is
     // already within it, the reference cannot win and need not be finished.
+    bool fork_complete = from > level, fork_aborted = fork.sse > budget;
     if (st_aborted || st.sse >= fork.sse) {
       bool unused = false;
-      const bool fork_aborted =
-          fork.sse > budget || run_levels<false>(fc, level, ref, fork, from, nullptr, &unused, budget);
-      if (!fork_aborted && (st_aborted || fork.sse <= st.sse)) st = fork, st_aborted = false;
+      fork_aborted = fork_aborted || run_levels<false>(fc, level, ref, fork, from, nullptr, &unused, budget);
+      fork_complete = true;
+      if (!fork_aborted && (st_aborted || fork.sse <= st.sse)) st = fork, st_aborted = false, parted = false;
+    }
+    if (ref_out && parted) {
+      ref_out->over = fork_aborted;
+      ref_out->done = fork_complete && !fork_aborted && ref_out->dec;
+      if (ref_out->done) std::memcpy(ref_out->dec, fork.dec, vertex_count(level) * sizeof(uint16_t));
     }
   }
   *diverged = *diverged || parted;
@@ -400,7 +414,7 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
 
 // One block by one rule into w.buf (zeroed here): lvl3 is lossless, the others predicted.
 uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, Rule rule, BitWriter& w, uint16_t* dec,
-                     bool* diverged, uint64_t budget, bool* aborted) {
+                     bool* diverged, uint64_t budget, bool* aborted, ReferenceOut* ref_out = nullptr) {
   std::memset(w.buf, 0, sizeof(w.buf));
   if (fc.level == 3) {
     for (uint32_t i = 0; i < vertex_count(level); ++i) {
@@ -409,15 +423,15 @@ uint64_t encode_rule(const FormatCode& fc, uint32_t level, const uint16_t* ref, 
     }
     return 0;
   }
-  return encode_levels(fc, level, ref, rule, w, dec, diverged, budget, aborted);
+  return encode_levels(fc, level, ref, rule, w, dec, diverged, budget, aborted, ref_out);
 }
 
 // Encodes a whole base triangle (bird order in and out) by one rule.
 uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, Rule rule, uint8_t* data, uint16_t* out,
-                    bool* diverged, uint64_t budget, bool* aborted) {
+                    bool* diverged, uint64_t budget, bool* aborted, ReferenceOut* ref_out = nullptr) {
   BitWriter w;
   if (level <= fc.level) {
-    const uint64_t sse = encode_rule(fc, level, bird, rule, w, out, diverged, budget, aborted);
+    const uint64_t sse = encode_rule(fc, level, bird, rule, w, out, diverged, budget, aborted, ref_out);
     std::memcpy(data, w.buf, fc.bytes);
     return sse;
   }
@@ -437,24 +451,39 @@ uint64_t encode_all(const FormatCode& fc, uint32_t level, const uint16_t* bird, 
 // By strategy. Optimized: its own rule, and when that departs from the reference anywhere,
 // the reference too, keeping the better. All blocks of a triangle follow one rule, so
 // sibling blocks decode their shared edges alike.
+// *same: the result is the reference rule's; when it is not, *ref_out (optional) says what is
+// known of the reference's encoding.
 uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* bird, Strategy strategy, uint8_t* data,
-                         uint16_t* out, uint64_t budget, bool* aborted) {
+                         uint16_t* out, uint64_t budget, bool* aborted, bool* same, ReferenceOut* ref_out = nullptr) {
   bool diverged = false;
+  *same = true;
   if (strategy == Strategy::Reference)
     return encode_all(fc, level, bird, Rule::Reference, data, out, &diverged, budget, aborted);
-  if (level <= fc.level)  // one block
-    return encode_all(fc, level, bird, Rule::BestOfBoth, data, out, &diverged, budget, aborted);
+  if (level <= fc.level) {  // one block
+    const uint64_t sse = encode_all(fc, level, bird, Rule::BestOfBoth, data, out, &diverged, budget, aborted, ref_out);
+    *same = !diverged;
+    return sse;
+  }
   // Several blocks: one rule for all of them, so sibling blocks decode shared edges alike.
   bool opt_aborted = false;
   const uint64_t sse = encode_all(fc, level, bird, Rule::Optimized, data, out, &diverged, budget, &opt_aborted);
   if (!diverged && !opt_aborted) return sse;
+  *same = false;
   uint8_t data_ref[16 * 128];
   uint16_t out_ref[kMaxBlockValues];
   bool ref_aborted = false;
   const uint64_t sse_ref =
       encode_all(fc, level, bird, Rule::Reference, data_ref, out_ref, &diverged, budget, &ref_aborted);
   if (ref_aborted && opt_aborted) return *aborted = true, sse;
-  if (ref_aborted || (!opt_aborted && sse_ref > sse)) return sse;
+  if (ref_aborted || (!opt_aborted && sse_ref > sse)) {
+    if (ref_out) {
+      ref_out->over = ref_aborted;
+      ref_out->done = !ref_aborted && ref_out->dec;
+      if (ref_out->done) std::memcpy(ref_out->dec, out_ref, vertex_count(level) * sizeof(uint16_t));
+    }
+    return sse;
+  }
+  *same = true;
   std::memcpy(data, data_ref, size_t(block_count(BlockFormat(fc.level - 2), level)) * fc.bytes);
   std::memcpy(out, out_ref, vertex_count(level) * sizeof(uint16_t));
   return sse_ref;
@@ -464,18 +493,28 @@ uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* b
 
 namespace detail {
 uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
-                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted) {
+                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted,
+                              ReferenceResult* reference) {
   *aborted = false;
-  return encode_strategy(format_code(f, level), level, bird, strategy, data, decoded, block_budget, aborted);
+  bool same;
+  ReferenceOut ref_out{reference ? reference->decoded : nullptr};
+  const uint64_t sse = encode_strategy(format_code(f, level), level, bird, strategy, data, decoded, block_budget,
+                                       aborted, &same, &ref_out);
+  if (reference) {
+    reference->same = same || *aborted;  // aborted: both went past the budget
+    reference->over = !same && ref_out.over;
+    reference->done = !same && ref_out.done;
+  }
+  return sse;
 }
 }  // namespace detail
 
 uint64_t encode_block(BlockFormat f, uint32_t level, const uint16_t* ref, Strategy strategy, uint8_t* block,
                       uint16_t* decoded) {
   uint16_t dec[kMaxBlockValues];
-  bool aborted = false;
+  bool aborted = false, same;
   const uint64_t sse =
-      encode_strategy(detail::format_code(f, level), level, ref, strategy, block, dec, UINT64_MAX, &aborted);
+      encode_strategy(detail::format_code(f, level), level, ref, strategy, block, dec, UINT64_MAX, &aborted, &same);
   if (decoded) std::memcpy(decoded, dec, vertex_count(level) * sizeof(uint16_t));
   return sse;
 }
@@ -490,9 +529,9 @@ uint64_t encode_triangle(BlockFormat f, uint32_t level, const uint16_t* ref, Lay
   } else {
     for (uint32_t i = 0; i < count; ++i) bird[order[i]] = ref[i];
   }
-  bool aborted = false;
+  bool aborted = false, same;
   const uint64_t sse =
-      encode_strategy(detail::format_code(f, level), level, bird, strategy, data, out, UINT64_MAX, &aborted);
+      encode_strategy(detail::format_code(f, level), level, bird, strategy, data, out, UINT64_MAX, &aborted, &same);
   if (decoded) {
     if (layout == Layout::BirdCurve) {
       std::memcpy(decoded, out, count * sizeof(uint16_t));

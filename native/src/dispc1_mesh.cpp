@@ -424,19 +424,19 @@ class MeshCompressor {
   }
 
   // Encodes t with f into its scratch bytes and decoded_; true when the constrained
-  // vertices decode exactly.
-  bool try_format_constraints(uint32_t t, BlockFormat f, uint64_t budget = UINT64_MAX) {
-    const uint32_t lv = level(t), n = vertex_count(lv);
+  // vertices decode exactly. *reference (optional): what is known of the reference rule's
+  // encoding (detail::encode_bird_triangle).
+  bool try_format_constraints(uint32_t t, BlockFormat f, uint64_t budget = UINT64_MAX,
+                              detail::ReferenceResult* reference = nullptr, Strategy strategy = Strategy::Optimized) {
+    const uint32_t lv = level(t);
     const uint16_t* w = work_.data() + start_[t];
     uint16_t* dec = dec_ + start_[t];
     bool aborted = false;
-    detail::encode_bird_triangle(f, lv, w, opt_.strategy, budget, slot_[t], dec, &aborted);
+    if (opt_.strategy == Strategy::Reference) strategy = Strategy::Reference;
+    detail::encode_bird_triangle(f, lv, w, strategy, budget, slot_[t], dec, &aborted, reference);
     if (aborted) return false;
-    const uint8_t* con = constrained_.data() + start_[t];
-    uint32_t missed = 0;  // no early exit: the loops vectorize
     uint16_t lo = 2047, hi = 0;
-    for (uint32_t i = 0; i < n; ++i) {
-      missed |= con[i] & uint32_t(dec[i] != w[i]);
+    for (uint32_t i = 0; i < vertex_count(lv); ++i) {
       lo = std::min(lo, dec[i]);
       hi = std::max(hi, dec[i]);
     }
@@ -449,12 +449,28 @@ class MeshCompressor {
       uint16_t* copy = edge_dec_.data() + (3 * size_t(t) + e) * kEdgeStride;
       for (uint32_t i = 0; i <= (1u << lv); ++i) copy[i] = dec[ev[i]];
     }
+    return constraints_hold(t, dec);
+  }
+
+  // The constrained vertices of t decode exactly in `dec`.
+  bool constraints_hold(uint32_t t, const uint16_t* dec) const {
+    const uint16_t* w = work_.data() + start_[t];
+    const uint8_t* con = constrained_.data() + start_[t];
+    uint32_t missed = 0;  // no early exit: the loop vectorizes
+    for (uint32_t i = 0; i < vertex_count(level(t)); ++i) missed |= con[i] & uint32_t(dec[i] != w[i]);
     return missed == 0;
   }
 
   // ... and the quality gate holds. A block whose squared error passes what the gate could
   // accept (2 x limit per vertex with the doubled weights, or max_error^2 per vertex) stops
   // encoding early.
+  //
+  // The optimized strategy takes a format exactly when the reference rule's encoding passes,
+  // i.e. when NVIDIA's rule would take it, and keeps the better of the two encodings that
+  // passes: the formats (and bytes) are the ones NVIDIA's rule chooses, the error lower.
+  // Letting the better encoding alone pass a more compact format saved a few bytes at a large
+  // cost: a triangle just inside the gate hands its error to neighbours that would have been
+  // near lossless (docs/benchmarks.md, "Mixed levels").
   bool try_format(uint32_t t, BlockFormat f) {
     const uint32_t per_block = vertex_count(std::min(level(t), block_level(f)));
     uint64_t budget = UINT64_MAX;
@@ -462,7 +478,44 @@ class MeshCompressor {
       budget = uint64_t(opt_.max_error) * uint64_t(opt_.max_error) * per_block;
     else if (opt_.min_psnr > 0)
       budget = uint64_t(std::ceil(mse_limit_ * 2.0 * per_block));
-    return try_format_constraints(t, f, budget) && gate(t, f, dec_ + start_[t]);
+    uint16_t ref_dec[detail::kMaxBlockValues];
+    detail::ReferenceResult ref{ref_dec, true, false, false};
+    const bool ok = try_format_constraints(t, f, budget, &ref) && gate(t, f, dec_ + start_[t]);
+    if (opt_.strategy == Strategy::Reference || ref.same) return ok;
+    if (ref.over) return false;
+    if (!ref.done) {  // the reference rule's outcome is not known yet: encode it (keeping ours)
+      Attempt kept;
+      if (ok) save(t, f, kept);
+      const bool ref_ok =
+          try_format_constraints(t, f, budget, nullptr, Strategy::Reference) && gate(t, f, dec_ + start_[t]);
+      if (ref_ok && ok) restore(t, f, kept);
+      return ref_ok;
+    }
+    if (!(constraints_hold(t, ref_dec) && gate(t, f, ref_dec))) return false;
+    // the reference passes: ours if it passes too, else the reference's
+    return ok || try_format_constraints(t, f, budget, nullptr, Strategy::Reference);
+  }
+
+  // One encoding attempt of a triangle: its bytes, decoded values, min/max and edge copies.
+  struct Attempt {
+    uint8_t bytes[16 * 64];
+    uint16_t dec[detail::kMaxBlockValues];
+    uint16_t min_max[2];
+    uint16_t edges[3][kEdgeStride];
+  };
+  void save(uint32_t t, BlockFormat f, Attempt& a) const {
+    const uint32_t lv = level(t);
+    std::memcpy(a.bytes, slot_[t], triangle_bytes(f, lv));
+    std::memcpy(a.dec, dec_ + start_[t], vertex_count(lv) * sizeof(uint16_t));
+    std::memcpy(a.min_max, out_.min_max + 2 * size_t(t), sizeof(a.min_max));
+    std::memcpy(a.edges, edge_dec_.data() + 3 * size_t(t) * kEdgeStride, sizeof(a.edges));
+  }
+  void restore(uint32_t t, BlockFormat f, const Attempt& a) {
+    const uint32_t lv = level(t);
+    std::memcpy(slot_[t], a.bytes, triangle_bytes(f, lv));
+    std::memcpy(dec_ + start_[t], a.dec, vertex_count(lv) * sizeof(uint16_t));
+    std::memcpy(out_.min_max + 2 * size_t(t), a.min_max, sizeof(a.min_max));
+    std::memcpy(edge_dec_.data() + 3 * size_t(t) * kEdgeStride, a.edges, sizeof(a.edges));
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its

@@ -216,7 +216,14 @@ constexpr const SplitMap* split_map(uint32_t base_level, uint32_t block_lvl) {
 
 // The triangle encoder with an early exit, for the mesh compressor: bird order in and out;
 // gives up (*aborted) as soon as a block's squared error passes block_budget.
+// *reference (optional) tells what is known of the reference rule's encoding: the same as what
+// was written (same), past the budget (over), or only its decoded values (done: in decoded).
+struct ReferenceResult {
+  uint16_t* decoded;  // room for vertex_count(level) values, or nullptr
+  bool same, over, done;
+};
 uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
-                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted);
+                              uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted,
+                              ReferenceResult* reference = nullptr);
 
 }  // namespace microbake::dispc1::detail

@@ -199,3 +199,53 @@ def test_inputs_that_disagree_on_shared_vertices_still_decode_watertight(seed: i
     out = dispc1.compress_mesh(indices, levels, values, min_psnr=psnr, strategy=strategy)  # type: ignore[arg-type]
     assert out.edge_mismatches == 0
     assert edge_mismatches(indices, levels, out.decoded) == 0
+
+
+def banded_grid(n: int, bands: list[int], kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An n x n quad grid whose columns cycle through `bands` levels, values from one function of
+    position (as bench/dispc1/bench.py): smooth, detail (+ fine sine and grain) or white noise."""
+    indices = quad_grid(n, n, np.random.default_rng(0), rotate=False)
+    levels = np.array([bands[(t // 2) % n % len(bands)] for t in range(len(indices))])
+    out = []
+    corners = np.stack([indices % (n + 1), indices // (n + 1)], axis=-1).astype(np.int64)
+    for t, lv in enumerate(levels.tolist()):
+        m = 1 << lv
+        uv = grid.bird_vertices_table(lv).astype(np.int64)
+        pos = np.stack([m - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1) @ corners[t]
+        ipos, x, y = pos * (32 // m), pos[:, 0] / (m * n), pos[:, 1] / (m * n)
+        v = (
+            1024
+            + 500 * np.sin(2 * np.pi * (1.3 * x + 0.2)) * np.cos(2 * np.pi * 1.1 * y)
+            + 250 * np.sin(2 * np.pi * (2.7 * x + 3.1 * y))
+        )
+        if kind == "detail":
+            v = (
+                v
+                + 60 * np.sin(2 * np.pi * 37 * x) * np.sin(2 * np.pi * 41 * y)
+                + ((ipos[:, 0] * 92821 + ipos[:, 1] * 68917) % 9)
+                - 4
+            )
+        elif kind == "noise":
+            v = ((ipos[:, 0] * 73856093) ^ (ipos[:, 1] * 19349663)) % 2048
+        out.append(np.clip(np.rint(v), 0, 2047).astype(np.uint16))
+    return indices, levels, np.concatenate(out)
+
+
+def psnr(values: np.ndarray, decoded: np.ndarray) -> float:
+    mse = float(((decoded.astype(np.int64) - values) ** 2).mean())
+    return 10 * np.log10(2048**2 / mse) if mse else float("inf")
+
+
+@pytest.mark.parametrize("bands", [[3, 4, 5, 5, 4, 3], [3, 4, 5, 4], [2, 3, 4, 5, 4, 3], [4, 5], [5]])
+@pytest.mark.parametrize("kind", ["smooth", "detail", "noise"])
+@pytest.mark.parametrize("min_psnr", [40.0, 50.0, 60.0])
+def test_never_worse_than_the_reference_rule_at_its_bytes(bands: list[int], kind: str, min_psnr: float) -> None:
+    # The optimized strategy takes the formats NVIDIA's rule takes (no more bytes) and codes them
+    # at least as well. Before, a better encoding alone let a triangle pass lvl5 just inside the
+    # gate: 0.3 % fewer bytes, 1.25 dB and a max error of 21 (not 2) lost on the 3/4/5/5/4/3 grid.
+    indices, levels, values = banded_grid(16, bands, kind)
+    ref = dispc1.compress_mesh(indices, levels, values, min_psnr=min_psnr, strategy="reference")
+    opt = dispc1.compress_mesh(indices, levels, values, min_psnr=min_psnr)
+    assert len(opt.data) <= len(ref.data)
+    assert psnr(values, opt.decoded) >= psnr(values, ref.decoded)
+    assert opt.edge_mismatches == 0 and ref.edge_mismatches == 0

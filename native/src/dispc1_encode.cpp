@@ -57,8 +57,10 @@ struct Choice {
   uint32_t err;
 };
 
-inline int64_t floor_div(int64_t a, int64_t b) {
-  return a >= 0 ? a / b : -((-a + b - 1) / b);
+// floor(a / 2^s): an arithmetic shift (gcc and clang shift signed values arithmetically; C++20
+// defines it), not a division.
+inline int64_t floor_shift(int64_t a, uint32_t s) {
+  return a >> s;
 }
 
 // The correction c in [-2^(n-1), 2^(n-1)) whose decoded value (p + c 2^s) mod 2048 is
@@ -79,6 +81,25 @@ inline int64_t floor_div(int64_t a, int64_t b) {
       return Choice{up ? c1 : c0, uint32_t(up ? x1 : x0), up ? e1 : e0};
     }
   }
+  if (n + s >= 11) {
+    // The 2^n corrections reach every value of p's class mod 2^s (all of them when s >= 11:
+    // then every c gives p): the closest are the class members just below and above ref, and
+    // each is reached by the corrections c = k (mod 2048 / 2^s); the lowest such c wins ties.
+    // (White noise at lvl4's level 4, n = 5 and s = 7, spent half the encode in the search.)
+    if (s >= 11) return Choice{lo, p, uint32_t(std::abs(int32_t(ref) - int32_t(p)))};
+    const uint32_t step = 1u << s, classes = 2048u >> s;
+    const uint32_t r = (ref - p) & (step - 1);  // ref - r is in p's class
+    auto lowest_c = [&](uint32_t value) {       // the least c in range with (p + c 2^s) mod 2048 == value
+      const uint32_t k = ((value - p) & 2047u) >> s;
+      return lo + int32_t((k - uint32_t(lo)) & (classes - 1));
+    };
+    const bool has_below = ref >= r, has_above = ref + (step - r) <= 2047;
+    const uint32_t e_below = r, e_above = step - r;
+    if (has_below && (!has_above || e_below < e_above)) return Choice{lowest_c(ref - r), ref - r, e_below};
+    if (!has_below || e_above < e_below) return Choice{lowest_c(ref + e_above), ref + e_above, e_above};
+    const int32_t c0 = lowest_c(ref - r), c1 = lowest_c(ref + e_above);  // a tie: the lower c
+    return c0 <= c1 ? Choice{c0, ref - r, e_below} : Choice{c1, ref + e_above, e_above};
+  }
   Choice best{lo, 0, UINT32_MAX};
   auto consider = [&](int64_t c) {
     if (c < lo || c > hi) return;
@@ -86,19 +107,18 @@ inline int64_t floor_div(int64_t a, int64_t b) {
     const uint32_t err = uint32_t(std::abs(int32_t(ref) - int32_t(value)));
     if (err < best.err || (err == best.err && c < best.c)) best = {int32_t(c), value, err};
   };
-  if (n <= 4 || s >= 11) {
+  if (n <= 4) {
     for (int32_t c = lo; c <= hi; ++c) consider(c);
     return best;
   }
   // p + c 2^s spans less than [-2048, 4096): |error| is V-shaped between the wrap points,
   // so its minimum is next to a target ref + 2048k or at a wrap point or a range end.
-  const int64_t step = int64_t(1) << s;
   for (int64_t k = -1; k <= 1; ++k) {
-    const int64_t c0 = floor_div(int64_t(ref) - int64_t(p) + 2048 * k, step);
+    const int64_t c0 = floor_shift(int64_t(ref) - int64_t(p) + 2048 * k, s);
     consider(c0), consider(c0 + 1);
   }
   for (int64_t m = -1; m <= 2; ++m) {
-    const int64_t cb = -floor_div(int64_t(p) - 2048 * m, step);  // ceil((2048 m - p) / step)
+    const int64_t cb = -floor_shift(int64_t(p) - 2048 * m, s);  // ceil((2048 m - p) / step)
     consider(cb), consider(cb - 1);
   }
   consider(lo), consider(hi);
@@ -151,12 +171,9 @@ template <uint32_t N>
   return best;
 }
 
-// Corrections of vertices first..last-1 with each type's shift minus `down` (types whose
-// shift is below `down` are skipped).
+// Corrections of vertices first..last-1 with each type's shift.
 inline void fill_choices(const FormatCode& fc, uint32_t first, uint32_t last, uint32_t n, const uint32_t* pred,
-                         const uint16_t* ref, const uint32_t* shift, uint32_t down, Choice* out) {
-  uint32_t s[4];
-  for (uint32_t t = 0; t < 4; ++t) s[t] = shift[t] >= down ? shift[t] - down : 0;
+                         const uint16_t* ref, const uint32_t* s, Choice* out) {
   if (n == 1) {
     for (uint32_t i = first; i < last; ++i) out[i] = small_correction<1>(pred[i], ref[i], s[fc.v[i].type]);
   } else if (n == 2) {
@@ -164,9 +181,6 @@ inline void fill_choices(const FormatCode& fc, uint32_t first, uint32_t last, ui
   } else {
     for (uint32_t i = first; i < last; ++i) out[i] = best_correction(pred[i], ref[i], s[fc.v[i].type], n);
   }
-  if (down)
-    for (uint32_t i = first; i < last; ++i)
-      if (shift[fc.v[i].type] < down) out[i] = Choice{0, 0, 0};  // not a candidate: adds no error
 }
 
 // A level of 1-bit corrections (lvl5's finest, 73 % of its vertices), in plain arrays so the
@@ -308,7 +322,7 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
         continue;
       return st.sse > budget;
     }
-    fill_choices(fc, first, last, n, pred, ref, shift, 0, tried[0]);
+    fill_choices(fc, first, last, n, pred, ref, shift, tried[0]);
     // The optimized rule re-chooses only the finest level's shifts: that level holds most of
     // the vertices and most of the error, and a departure there needs no reference rerun
     // (the reference cannot catch up after its last level). Re-choosing every level's cut
@@ -320,18 +334,26 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
       continue;
     }
     // Each type's shift: the reference one or one less, whichever has the least squared
-    // error at this level.
+    // error at this level. A type's trial stops once its error reaches the reference's (it
+    // can no longer be less): where the reference shift is the least that fits (white noise),
+    // the smaller shift leaves corrections out of range and loses after a few vertices.
     uint64_t trial[4][kTrials] = {};
-    fill_choices(fc, first, last, n, pred, ref, shift, 1, tried[1]);  // types with shift 0: unused
-    for (uint32_t i = first; i < last; ++i) {
+    for (uint32_t i = first; i < last; ++i) trial[fc.v[i].type][0] += uint64_t(tried[0][i].err) * tried[0][i].err;
+    uint32_t live = 0;
+    for (uint32_t t = 0; t < 4; ++t) live |= uint32_t(shift[t] >= 1) << t;
+    for (uint32_t i = first; i < last && live; ++i) {
       const uint32_t t = fc.v[i].type;
-      trial[t][0] += uint64_t(tried[0][i].err) * tried[0][i].err;
-      trial[t][1] += uint64_t(tried[1][i].err) * tried[1][i].err;
+      if (!(live >> t & 1)) continue;
+      const Choice c = n == 2 ? small_correction<2>(pred[i], ref[i], shift[t] - 1)
+                              : best_correction(pred[i], ref[i], shift[t] - 1, n);
+      tried[1][i] = c;
+      trial[t][1] += uint64_t(c.err) * c.err;
+      if (trial[t][1] >= trial[t][0]) live &= ~(1u << t);
     }
     uint32_t chosen[4], pick[4];
     bool departs = false;
     for (uint32_t t = 0; t < 4; ++t) {
-      pick[t] = shift[t] >= 1 && trial[t][1] < trial[t][0];
+      pick[t] = (live >> t & 1) && trial[t][1] < trial[t][0];
       chosen[t] = shift[t] - pick[t];
       departs = departs || pick[t];
     }

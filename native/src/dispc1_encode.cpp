@@ -387,6 +387,7 @@ struct ReferenceOut {
   uint16_t* dec;      // receives the reference's decoded values (bird order), or nullptr
   bool done = false;  // dec holds them
   bool over = false;  // the reference went past the budget
+  uint64_t sse = 0;   // its squared error, when done
 };
 
 // Encodes levels 0..level of one block into w; returns the sum of squared errors.
@@ -424,6 +425,7 @@ uint64_t encode_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref
       ref_out->over = fork_aborted;
       ref_out->done = fork_complete && !fork_aborted && ref_out->dec;
       if (ref_out->done) std::memcpy(ref_out->dec, fork.dec, vertex_count(level) * sizeof(uint16_t));
+      ref_out->sse = fork.sse;
     }
   }
   *diverged = *diverged || parted;
@@ -502,6 +504,7 @@ uint64_t encode_strategy(const FormatCode& fc, uint32_t level, const uint16_t* b
       ref_out->over = ref_aborted;
       ref_out->done = !ref_aborted && ref_out->dec;
       if (ref_out->done) std::memcpy(ref_out->dec, out_ref, vertex_count(level) * sizeof(uint16_t));
+      ref_out->sse = sse_ref;
     }
     return sse;
   }
@@ -526,6 +529,7 @@ uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bir
     reference->same = same || *aborted;  // aborted: both went past the budget
     reference->over = !same && ref_out.over;
     reference->done = !same && ref_out.done;
+    reference->sse = ref_out.sse;
   }
   return sse;
 }

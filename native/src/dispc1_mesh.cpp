@@ -479,7 +479,7 @@ class MeshCompressor {
     else if (opt_.min_psnr > 0)
       budget = uint64_t(std::ceil(mse_limit_ * 2.0 * per_block));
     uint16_t ref_dec[detail::kMaxBlockValues];
-    detail::ReferenceResult ref{ref_dec, true, false, false};
+    detail::ReferenceResult ref{ref_dec, true, false, false, 0};
     const bool ok = try_format_constraints(t, f, budget, &ref) && gate(t, f, dec_ + start_[t]);
     if (opt_.strategy == Strategy::Reference || ref.same) return ok;
     if (ref.over) return false;
@@ -491,9 +491,22 @@ class MeshCompressor {
       if (ref_ok && ok) restore(t, f, kept);
       return ref_ok;
     }
-    if (!(constraints_hold(t, ref_dec) && gate(t, f, ref_dec))) return false;
+    if (!(constraints_hold(t, ref_dec) && (surely_passes(t, f, ref.sse) || gate(t, f, ref_dec)))) return false;
     // the reference passes: ours if it passes too, else the reference's
     return ok || try_format_constraints(t, f, budget, nullptr, Strategy::Reference);
+  }
+
+  // The PSNR gate of a one-block triangle holds for any encoding with this squared error and
+  // no error at the constrained vertices: num <= 2 sse, and den counts every other vertex.
+  bool surely_passes(uint32_t t, BlockFormat f, uint64_t sse) const {
+    const uint32_t lv = level(t);
+    if (opt_.max_error >= 0 || !(opt_.min_psnr > 0) || lv > block_level(f)) return false;
+    const uint32_t n = vertex_count(lv);
+    const uint8_t* con = constrained_.data() + start_[t];
+    const uint8_t* on_edge = detail::kEdges[lv].on_edge;
+    uint32_t den = 0;  // branch-free, so it vectorizes
+    for (uint32_t b = 0; b < n; ++b) den += (2u - on_edge[b]) * (1u - con[b]);
+    return 2.0 * double(sse) <= mse_limit_ * double(den);
   }
 
   // One encoding attempt of a triangle: its bytes, decoded values, min/max and edge copies.

@@ -221,6 +221,7 @@ constexpr const SplitMap* split_map(uint32_t base_level, uint32_t block_lvl) {
 struct ReferenceResult {
   uint16_t* decoded;  // room for vertex_count(level) values, or nullptr
   bool same, over, done;
+  uint64_t sse;  // done: the reference's squared error
 };
 uint64_t encode_bird_triangle(BlockFormat f, uint32_t level, const uint16_t* bird, Strategy strategy,
                               uint64_t block_budget, uint8_t* data, uint16_t* decoded, bool* aborted,

@@ -483,13 +483,11 @@ class MeshCompressor {
     const bool ok = try_format_constraints(t, f, budget, &ref) && gate(t, f, dec_ + start_[t]);
     if (opt_.strategy == Strategy::Reference || ref.same) return ok;
     if (ref.over) return false;
-    if (!ref.done) {  // the reference rule's outcome is not known yet: encode it (keeping ours)
-      Attempt kept;
-      if (ok) save(t, f, kept);
-      const bool ref_ok =
-          try_format_constraints(t, f, budget, nullptr, Strategy::Reference) && gate(t, f, dec_ + start_[t]);
-      if (ref_ok && ok) restore(t, f, kept);
-      return ref_ok;
+    if (!ref.done) {  // the reference's outcome unknown (the encoder reports it whenever it keeps another)
+      if (!(try_format_constraints(t, f, budget, nullptr, Strategy::Reference) && gate(t, f, dec_ + start_[t])))
+        return false;
+      if (ok) try_format_constraints(t, f, budget);  // ours again (deterministic: it passes as before)
+      return true;
     }
     if (!(constraints_hold(t, ref_dec) && (surely_passes(t, f, ref.sse) || gate(t, f, ref_dec)))) return false;
     // the reference passes: ours if it passes too, else the reference's
@@ -507,28 +505,6 @@ class MeshCompressor {
     uint32_t den = 0;  // branch-free, so it vectorizes
     for (uint32_t b = 0; b < n; ++b) den += (2u - on_edge[b]) * (1u - con[b]);
     return 2.0 * double(sse) <= mse_limit_ * double(den);
-  }
-
-  // One encoding attempt of a triangle: its bytes, decoded values, min/max and edge copies.
-  struct Attempt {
-    uint8_t bytes[16 * 64];
-    uint16_t dec[detail::kMaxBlockValues];
-    uint16_t min_max[2];
-    uint16_t edges[3][kEdgeStride];
-  };
-  void save(uint32_t t, BlockFormat f, Attempt& a) const {
-    const uint32_t lv = level(t);
-    std::memcpy(a.bytes, slot_[t], triangle_bytes(f, lv));
-    std::memcpy(a.dec, dec_ + start_[t], vertex_count(lv) * sizeof(uint16_t));
-    std::memcpy(a.min_max, out_.min_max + 2 * size_t(t), sizeof(a.min_max));
-    std::memcpy(a.edges, edge_dec_.data() + 3 * size_t(t) * kEdgeStride, sizeof(a.edges));
-  }
-  void restore(uint32_t t, BlockFormat f, const Attempt& a) {
-    const uint32_t lv = level(t);
-    std::memcpy(slot_[t], a.bytes, triangle_bytes(f, lv));
-    std::memcpy(dec_ + start_[t], a.dec, vertex_count(lv) * sizeof(uint16_t));
-    std::memcpy(out_.min_max + 2 * size_t(t), a.min_max, sizeof(a.min_max));
-    std::memcpy(edge_dec_.data() + 3 * size_t(t) * kEdgeStride, a.edges, sizeof(a.edges));
   }
 
   // The quality gate on this triangle's own choices: constrained vertices (whose values its

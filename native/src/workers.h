@@ -7,9 +7,10 @@
 // helpers' last items (kSpinCaller) before it sleeps. A futex wake-up of an idle vCPU costs
 // 20-80 us on this project's VMs, paid at both ends of every loop; a call of a few
 // milliseconds runs a dozen loops. The polls use the CPU's pause hint, so a spinning thread
-// takes little from a sibling hyperthread doing the serial work in between. With more
-// threads than CPUs the process may run on, nobody spins: a spinning thread would burn the
-// time slice another of the call's threads needs (4 threads on 2 CPUs ran 3x slower).
+// takes little from a sibling hyperthread doing the serial work in between. A call never
+// has more threads than the CPUs the process may run on: more gain nothing, and a spinning
+// thread would burn the time slice another of the call's threads needs (4 threads on 2 CPUs
+// ran 3x slower); `threads` 100000 is 2 threads on a 2-CPU machine, with the same output.
 //
 // parallel_for gives each thread its own contiguous part of the items (the caller the first,
 // helper k the (k+1)-th), taken in chunks from the front; a thread that finished its part
@@ -29,6 +30,8 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <string>
+#include <system_error>
 #include <thread>
 #include <tuple>
 #include <type_traits>
@@ -79,20 +82,23 @@ class Workers {
   static constexpr std::chrono::microseconds kSpinHelper{200};   // serial gaps between loops
   static constexpr std::chrono::microseconds kSpinCaller{2000};  // the helpers' last chunks
 
-  explicit Workers(uint32_t threads) : threads_(std::max<uint32_t>(1, threads)), spin_(threads_ <= available_cpus()) {
-    helpers_.reserve(threads_ - 1);
-    for (uint32_t i = 1; i < threads_; ++i) helpers_.emplace_back([this, i] { serve(i); });
+  // At most available_cpus() threads. Throws std::system_error when a helper cannot start,
+  // after stopping the ones that did.
+  explicit Workers(uint32_t threads) : threads_(std::clamp<uint32_t>(threads, 1, available_cpus())) {
+    try {
+      helpers_.reserve(threads_ - 1);
+      for (uint32_t i = 1; i < threads_; ++i) helpers_.emplace_back([this, i] { serve(i); });
+    } catch (const std::system_error& e) {
+      stop_helpers();
+      throw std::system_error(e.code(), "could not start " + std::to_string(threads_ - 1) + " worker thread(s)");
+    } catch (...) {
+      stop_helpers();
+      throw;
+    }
   }
   Workers(const Workers&) = delete;
   Workers& operator=(const Workers&) = delete;
-  ~Workers() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_.store(true);
-    }
-    wake_.notify_all();
-    for (auto& h : helpers_) h.join();
-  }
+  ~Workers() { stop_helpers(); }
 
   uint32_t threads() const { return threads_; }
 
@@ -123,8 +129,7 @@ class Workers {
     }
     if (sleepers_.load()) wake_.notify_all();
     work(0);
-    if (!spin_until([this] { return busy_.load(std::memory_order_acquire) == 0; },
-                    spin_ ? kSpinCaller : std::chrono::microseconds(0))) {
+    if (!spin_until([this] { return busy_.load(std::memory_order_acquire) == 0; }, kSpinCaller)) {
       std::unique_lock<std::mutex> lock(mutex_);
       caller_sleeping_.store(true);
       done_.wait(lock, [this] { return busy_.load() == 0; });
@@ -135,6 +140,15 @@ class Workers {
 
  private:
   static uint64_t pack(uint32_t front, uint32_t back) { return uint64_t(back) << 32 | front; }
+
+  void stop_helpers() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_.store(true);
+    }
+    wake_.notify_all();
+    for (auto& h : helpers_) h.join();
+  }
 
   // Takes up to chunk_ items from the front (own part) or the back (another's) of part p:
   // [first, last), empty when the part is done.
@@ -169,7 +183,7 @@ class Workers {
     uint64_t seen = 0;
     for (;;) {
       auto fresh = [&] { return stop_.load(std::memory_order_acquire) || generation_.load() != seen; };
-      if (!spin_until(fresh, spin_ ? kSpinHelper : std::chrono::microseconds(0))) {
+      if (!spin_until(fresh, kSpinHelper)) {
         std::unique_lock<std::mutex> lock(mutex_);
         sleepers_.fetch_add(1);  // seq_cst, then generation_ is read again by the predicate
         wake_.wait(lock, fresh);
@@ -186,7 +200,6 @@ class Workers {
   }
 
   const uint32_t threads_;
-  const bool spin_;  // no more threads than CPUs
   std::vector<std::thread> helpers_;
   std::mutex mutex_;
   std::condition_variable wake_, done_;

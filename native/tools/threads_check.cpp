@@ -1,7 +1,8 @@
 // The multi-threaded entry points under ThreadSanitizer: DispC1 compress / decompress and the
-// OMM baker on small inputs, at 1 to 4 threads, every output compared with the one-thread
-// one. Exit status 0 when all outputs agree (TSan itself reports any data race and makes the
-// exit status non-zero with halt_on_error=1). tests/native/test_sanitizers.py runs it.
+// OMM baker on small inputs, asked for 1 to 4 threads (capped at the CPUs), every output
+// compared with the one-thread one. Exit status 0 when all outputs agree (TSan itself reports
+// any data race and makes the exit status non-zero with halt_on_error=1).
+// tests/native/test_sanitizers.py runs it.
 // Usage: threads_check [rounds]
 #include <cstdint>
 #include <cstdio>

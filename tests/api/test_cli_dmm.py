@@ -40,6 +40,10 @@ def test_compress_json_validate_decompress(tmp_path: Path) -> None:
     out1 = tmp_path / "one.bary"
     assert run("dmm", "compress", str(src), "-o", str(out1), "--threads", "1").returncode == 0
     assert out1.read_bytes() == out.read_bytes()
+    # any thread count: capped at the CPUs, the same bytes
+    many = tmp_path / "many.bary"
+    assert run("dmm", "compress", str(src), "-o", str(many), "--threads", "100000").returncode == 0
+    assert many.read_bytes() == out.read_bytes()
 
 
 def test_max_error_and_formats(tmp_path: Path) -> None:

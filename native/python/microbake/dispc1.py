@@ -19,7 +19,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from microbake import _native
+from microbake import _native, _threads
 
 __all__ = [
     "BlockFormat",
@@ -189,7 +189,7 @@ def compress_mesh(
         -1 if max_error is None else int(max_error),
         parse_formats(formats),
         boundary,
-        max(1, threads),
+        _threads.clamp(threads),
         _STRATEGIES[strategy],
     )
     data, byte_offsets, block_formats, min_max, decoded, hist, mismatches, gate_failures = r
@@ -216,7 +216,7 @@ def decompress_mesh(
         np.ascontiguousarray(byte_offsets, dtype=np.uint32),
         np.ascontiguousarray(block_formats, dtype=np.uint16),
         _LAYOUTS[layout],
-        max(1, threads),
+        _threads.clamp(threads),
     )
 
 

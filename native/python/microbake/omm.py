@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from microbake import _native, bary
+from microbake import _native, _threads, bary
 
 __all__ = [
     "ADDRESS_MODES",
@@ -121,7 +121,7 @@ def _options(
         _PROMOTIONS[promotion],
         bool(special_indices),
         bool(dedup),
-        max(1, int(threads)),
+        _threads.clamp(threads),
     )
 
 

@@ -38,6 +38,11 @@ using F64 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu
 using Image2D = nb::ndarray<nb::ndim<2>, nb::c_contig, nb::device::cpu>;  // float32 or uint8
 using Uuid4 = std::tuple<uint32_t, uint32_t, uint32_t, uint32_t>;
 
+// A call stopped through its cancel flag (Python: _native.Canceled).
+struct CanceledError : std::exception {
+  const char* what() const noexcept override { return "canceled"; }
+};
+
 void check_level(uint32_t level, uint32_t max_level = mb::kMaxBaryLevel) {
   if (level > max_level)
     throw nb::value_error(
@@ -263,6 +268,7 @@ std::vector<omm::Image> omm_images(const std::vector<Image2D>& images) {
 
 NB_MODULE(_native, m) {
   m.doc() = "Microbake's C++ core (bird curve, .bary). Use microbake.bary / microbake.layout instead.";
+  nb::exception<CanceledError>(m, "Canceled");
   m.attr("MAX_BARY_LEVEL") = mb::kMaxBaryLevel;
 
   // ---- bird curve ----
@@ -502,7 +508,8 @@ NB_MODULE(_native, m) {
   m.def(
       "dispc1_compress_mesh",
       [](U32 indices, Bytes levels, U16 values, nb::object value_offsets, uint32_t layout, float min_psnr,
-         int32_t max_error, uint32_t formats, uint32_t lossless_boundary, uint32_t threads, uint32_t strategy) {
+         int32_t max_error, uint32_t formats, uint32_t lossless_boundary, uint32_t threads, uint32_t strategy,
+         nb::object cancel) {
         const size_t t = levels.shape(0);
         if (indices.shape(0) != 3 * t) throw nb::value_error("indices must hold 3 vertex ids per triangle");
         if (strategy > 1) throw nb::value_error("strategy must be 0 (reference) or 1 (optimized)");
@@ -529,6 +536,12 @@ NB_MODULE(_native, m) {
           throw nb::value_error("lossless_boundary is 0 (off), 1 (all edge vertices) or 2 (even)");
         dispc1::CompressOptions opt{min_psnr,          max_error, formats,
                                     lossless_boundary, threads,   dispc1::Strategy(strategy)};
+        U32 cancel_arr;
+        if (!cancel.is_none()) {
+          cancel_arr = nb::cast<U32>(cancel);
+          if (cancel_arr.shape(0) < 1) throw nb::value_error("cancel is a uint32 array of one element");
+          opt.cancel = cancel_arr.data();
+        }
         const uint64_t bound = dispc1::compressed_bound(levels.data(), uint32_t(t), formats);
         // The compressor writes straight into a bytes object of the bound's size, shrunk to the
         // real size afterwards (a large block shrinks in place: no copy). Pages it never writes
@@ -557,6 +570,7 @@ NB_MODULE(_native, m) {
           throw nb::value_error(msg.c_str());
         }
         if (r.status == dispc1::MeshStatus::BadValue) throw nb::value_error("UNORM11 values must be at most 2047");
+        if (r.status == dispc1::MeshStatus::Canceled) throw CanceledError();
         if (r.status != dispc1::MeshStatus::Ok) throw nb::value_error("DispC1 mesh compression failed");
         nb::list hist;
         for (uint32_t l = 0; l <= dispc1::kMaxLevel; ++l)
@@ -570,7 +584,7 @@ NB_MODULE(_native, m) {
                               min_max.release({t, 2}), decoded.release({nd}), hist, r.edge_mismatches, r.gate_failures);
       },
       "indices"_a, "levels"_a, "values"_a, "value_offsets"_a.none(), "layout"_a, "min_psnr"_a, "max_error"_a,
-      "formats"_a, "lossless_boundary"_a, "threads"_a, "strategy"_a);
+      "formats"_a, "lossless_boundary"_a, "threads"_a, "strategy"_a, "cancel"_a.none());
   m.def(
       "dispc1_decompress_mesh",
       [](Bytes levels, Bytes data, U32 byte_offsets, U16 block_formats, uint32_t layout, uint32_t threads) {

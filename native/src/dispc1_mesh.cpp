@@ -162,8 +162,10 @@ class MeshCompressor {
         if (in_.levels[t] == level) pending.push_back(t);
       if (pending.empty()) continue;
       order_ = format_order(level, allowed);
-      for (uint32_t k = 0; k < order_.count && !pending.empty(); ++k)
+      for (uint32_t k = 0; k < order_.count && !pending.empty(); ++k) {
         pending = pass(pending, order_.order[k], k + 1 == order_.count, r);
+        if (canceled()) return r.status = MeshStatus::Canceled, r;
+      }
     }
     return layout_output(r);
   }
@@ -193,6 +195,12 @@ class MeshCompressor {
   bool direct_ = false;
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
+
+  // The caller asked to stop (polled per triangle encode and between passes).
+  bool canceled() const {
+    return opt_.cancel &&
+           std::atomic_ref<uint32_t>(*const_cast<uint32_t*>(opt_.cancel)).load(std::memory_order_relaxed);
+  }
 
   // The value arrays, by triangle (start_): filled by load_values.
   void allocate_values() {
@@ -472,6 +480,7 @@ class MeshCompressor {
   // cost: a triangle just inside the gate hands its error to neighbours that would have been
   // near lossless (docs/benchmarks.md, "Mixed levels").
   bool try_format(uint32_t t, BlockFormat f) {
+    if (canceled()) return false;  // the pass ends at once; run() reports Canceled
     const uint32_t per_block = vertex_count(std::min(level(t), block_level(f)));
     uint64_t budget = UINT64_MAX;
     if (opt_.max_error >= 0)
@@ -622,6 +631,7 @@ class MeshCompressor {
     std::sort(rest.begin(), rest.end());
     if (last) {
       for (const uint32_t t : rest) {
+        if (canceled()) break;
         // The last resort: the first allowed format that reproduces the constrained vertices
         // (lvl3 always does), else the last one; counted as gate failures / mismatches.
         resort_buffers_.emplace_back(new uint8_t[1024]);  // room for any format it may try

@@ -8,6 +8,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from microbake import _threads, dispc1, omm
 
@@ -96,3 +97,21 @@ def test_a_helper_that_cannot_start_is_an_error() -> None:
     lines = r.stdout.strip().splitlines()
     assert lines[0].startswith("error: RuntimeError could not start 1 worker thread"), r.stdout
     assert lines[-1] == "True"
+
+
+def test_a_canceled_token_stops_the_compressor() -> None:
+    from microbake.cancel import CancelToken
+    from microbake.errors import Canceled, MicrobakeError
+
+    rng = np.random.default_rng(4)
+    indices = quad_grid(4, 4, rng, rotate=False)
+    levels = np.full(len(indices), 5)
+    values = mesh_values(indices, levels, 4, rng, "noise")
+    token = CancelToken()
+    out = dispc1.compress_mesh(indices, levels, values, cancel=token)  # not canceled: a normal result
+    assert not token.canceled and out.edge_mismatches == 0
+    token.cancel()
+    assert token.canceled
+    with pytest.raises(Canceled):
+        dispc1.compress_mesh(indices, levels, values, cancel=token, threads=2)
+    assert issubclass(Canceled, MicrobakeError)

@@ -94,8 +94,11 @@ struct CompressOptions {
   uint32_t formats;            // bit f set: BlockFormat f allowed (0 -> all three)
   uint32_t lossless_boundary;  // 1: mesh-boundary edges decode exactly (all edge vertices);
                                // 2: only their even vertices (NVIDIA's requireLosslessMeshEdges)
-  uint32_t threads;            // 0 or 1: one thread; the output never depends on it
+  uint32_t threads;            // 0 or 1: one thread (at most the CPUs); the output never depends on it
   Strategy strategy;
+  // Optional: another thread sets *cancel non-zero to stop the call (MeshStatus::Canceled
+  // within about one triangle's encode per thread); read, never written, here.
+  const uint32_t* cancel = nullptr;
 };
 
 struct MeshOutput {
@@ -114,6 +117,7 @@ enum class MeshStatus : uint32_t {
   BufferTooSmall = 3,
   NoFormat = 4,  // no allowed format
   BadValue = 5,  // an input value above 2047
+  Canceled = 6,  // *options.cancel was set; the outputs hold nothing usable
 };
 
 struct MeshResult {

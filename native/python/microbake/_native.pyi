@@ -3,6 +3,8 @@
 import numpy as np
 import numpy.typing as npt
 
+class Canceled(Exception): ...
+
 MAX_BARY_LEVEL: int
 STD_PROPERTY_NAMES: tuple[str, ...]
 STD_PROPERTY_IDS: tuple[tuple[int, int, int, int], ...]
@@ -70,6 +72,7 @@ def dispc1_compress_mesh(
     lossless_boundary: int,
     threads: int,
     strategy: int,
+    cancel: npt.NDArray[np.uint32] | None,
 ) -> tuple[
     bytes,
     npt.NDArray[np.uint32],

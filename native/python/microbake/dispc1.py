@@ -20,6 +20,8 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import _native, _threads
+from microbake.cancel import CancelToken
+from microbake.errors import Canceled
 
 __all__ = [
     "BlockFormat",
@@ -105,6 +107,8 @@ def _call(fn: Any, *args: Any) -> Any:
         return fn(*args)
     except (ValueError, IndexError) as e:
         raise DispC1Error(str(e)) from None
+    except _native.Canceled:
+        raise Canceled("canceled") from None
 
 
 def decode_block(fmt: int, block: bytes, level: int | None = None) -> npt.NDArray[np.uint16]:
@@ -162,6 +166,7 @@ def compress_mesh(
     lossless_boundary: bool | Literal["even"] = False,
     threads: int = 1,
     strategy: StrategyName = "optimized",
+    cancel: CancelToken | None = None,
 ) -> CompressedMesh:
     """Compresses a mesh's displacement watertight (see dispc1.h ``compress_mesh``).
 
@@ -169,6 +174,8 @@ def compress_mesh(
     triangle's ``vertex_count(level)`` values back to back (or at ``value_offsets``).
     ``max_error`` replaces the PSNR gate. ``lossless_boundary=True`` keeps every vertex of
     mesh-boundary edges exact; ``"even"`` only the even ones (NVIDIA's behaviour).
+    ``cancel``: a :class:`~microbake.cancel.CancelToken` another thread may cancel, which makes
+    the call raise :class:`~microbake.errors.Canceled` within about one triangle's encode.
     """
     idx = np.ascontiguousarray(indices, dtype=np.uint32).reshape(-1)
     lv = np.ascontiguousarray(levels, dtype=np.int64).reshape(-1)
@@ -191,6 +198,7 @@ def compress_mesh(
         boundary,
         _threads.clamp(threads),
         _STRATEGIES[strategy],
+        None if cancel is None else cancel._flag,
     )
     data, byte_offsets, block_formats, min_max, decoded, hist, mismatches, gate_failures = r
     return CompressedMesh(data, byte_offsets, block_formats, min_max, decoded, list(hist), mismatches, gate_failures)

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import bary, dispc1, grid
+from microbake.cancel import CancelToken
 
 __all__ = [
     "MIP_LEVEL",
@@ -307,9 +308,11 @@ def compress_bary(
     threads: int = 1,
     strategy: Literal["reference", "optimized"] = "optimized",
     mips: bool = False,
+    cancel: CancelToken | None = None,
 ) -> tuple[bytes, dict[str, Any]]:
     """An uncompressed displacement ``.bary`` -> ``(DispC1 .bary bytes, stats)``; ``mips`` adds
-    packed uncompressed mips (see the module's docstring)."""
+    packed uncompressed mips (see the module's docstring); ``cancel`` stops it from another
+    thread (:class:`~microbake.errors.Canceled`)."""
     try:
         f = bary.from_bytes(data)
     except bary.BaryError as e:
@@ -329,6 +332,7 @@ def compress_bary(
             lossless_boundary=lossless_boundary,
             threads=threads,
             strategy=strategy,
+            cancel=cancel,
         )
     except dispc1.DispC1Error as e:
         raise DmmError(str(e)) from None

@@ -22,8 +22,10 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <new>
+#include <thread>
 #include <unordered_map>
 #include <vector>
 
@@ -112,69 +114,256 @@ struct Axis {
   }
 };
 
-// One image with its addressing and min/max pyramid.
-class Texture {
- public:
-  // `workers` (optional) share the pyramid's rows.
-  Texture(const Image& img, const BakeOptions& opt, detail::Workers* workers = nullptr)
-      : img_(img), ax_{opt.address_u, img.width}, ay_{opt.address_v, img.height}, border_(opt.border_alpha) {
-    alpha_ = img.alpha;
-    if (!alpha_) {  // UNORM8: byte / 255, as a shader's sampler sees it
-      // uninitialised (new float[]), so the pages are first touched by the threads that fill them
-      own_.reset(new float[size_t(img.width) * img.height]);
-      auto convert = [&](uint32_t y) {
-        const uint8_t* src = img.alpha_u8 + size_t(y) * img.width;
-        float* dst = own_.get() + size_t(y) * img.width;
-        for (uint32_t x = 0; x < img.width; ++x) dst[x] = float(src[x]) / 255.0f;
-      };
-      if (workers && size_t(img.width) * img.height >= 65536)
-        workers->parallel_for(img.height, convert);
-      else
-        for (uint32_t y = 0; y < img.height; ++y) convert(y);
-      alpha_ = own_.get();
+// ---- exact signs (error-free transformations; IEEE doubles, round to nearest) ----------
+struct Sum2 {
+  double s, e;  // s + e == a + b exactly
+};
+Sum2 two_sum(double a, double b) {
+  const double s = a + b, bb = s - a;
+  return {s, (a - (s - bb)) + (b - bb)};
+}
+// r = a - b (or a + b, a * b); true when that is exact
+bool exact_sub(double a, double b, double& r) {
+  const Sum2 t = two_sum(a, -b);
+  r = t.s;
+  return t.e == 0;
+}
+bool exact_add(double a, double b, double& r) {
+  const Sum2 t = two_sum(a, b);
+  r = t.s;
+  return t.e == 0;
+}
+bool exact_mul(double a, double b, double& r) {
+  r = a * b;
+  return std::fma(a, b, -r) == 0;
+}
+
+// The sign (-1, 0, 1) of the exact sum of n <= 16 doubles: Shewchuk's grow-expansion with
+// zero elimination (components non-overlapping, increasing in magnitude; the last one has
+// the sign of the sum).
+int sum_sign(const double* t, int n) {
+  double e[16];
+  int m = 0;
+  for (int k = 0; k < n; ++k) {
+    double q = t[k];
+    int w = 0;
+    for (int i = 0; i < m; ++i) {
+      const Sum2 r = two_sum(q, e[i]);
+      q = r.s;
+      if (r.e != 0) e[w++] = r.e;
     }
-    // level 0 is the image itself (min = max = alpha); level k holds min/max of 2^k x 2^k
-    // texels
-    uint32_t w = img.width, h = img.height;
-    levels_.push_back({w, h, nullptr, nullptr});
+    if (q != 0) e[w++] = q;
+    m = w;
+  }
+  return m == 0 ? 0 : e[m - 1] > 0 ? 1 : -1;
+}
+
+// The exact sign of f(x, y) - C for the bilinear patch of taps q (q0 at (0, 0), q1 (1, 0),
+// q2 (0, 1), q3 (1, 1)) at cell coordinates x, y: f = q0 + (q1 - q0) x + (q2 - q0) y +
+// (q0 - q1 - q2 + q3) x y. 2 when a coefficient is not exact in double (float taps of very
+// different magnitudes; never for UNORM8, whose taps are small integers).
+int bilinear_sign(const double q[4], double x, double y, double C) {
+  double kb, kc, k1, k2, kd;
+  if (!exact_sub(q[1], q[0], kb) || !exact_sub(q[2], q[0], kc) || !exact_sub(q[0], q[1], k1) ||
+      !exact_sub(k1, q[2], k2) || !exact_add(k2, q[3], kd))
+    return 2;
+  double t[12];
+  int n = 0;
+  t[n++] = q[0];
+  t[n++] = -C;
+  auto prod = [&](double a, double b) {
+    const double p = a * b;
+    t[n++] = p;
+    t[n++] = std::fma(a, b, -p);
+  };
+  prod(kb, x);
+  prod(kc, y);
+  const double p = kd * x, pe = std::fma(kd, x, -p);  // kd x = p + pe exactly
+  prod(p, y);
+  prod(pe, y);
+  return sum_sign(t, n);
+}
+
+// Runs `build` once per state flag (0 unbuilt, 1 building, 2 ready): the first thread to
+// claim it builds and publishes, the others wait for it. What is built is a function of the
+// input alone, so the result never depends on which thread built it.
+template <class Build>
+void once(std::atomic<uint8_t>& state, Build&& build) {
+  if (state.load(std::memory_order_acquire) == 2) return;
+  uint8_t expected = 0;
+  if (state.compare_exchange_strong(expected, 1, std::memory_order_acquire)) {
+    build();
+    state.store(2, std::memory_order_release);
+    return;
+  }
+  while (state.load(std::memory_order_acquire) != 2) std::this_thread::yield();
+}
+
+// The min/max pyramid of one image, built lazily: level k holds min/max of 2^k x 2^k texels
+// (level 0 is the image itself). Levels 1..kTileLog are built per tile of 2^kTileLog x
+// 2^kTileLog texels on its first use; each coarser cell on its first use from its four
+// children. So a call pays for the texels its triangles reach, not for the whole image.
+// Thread-safe: concurrent readers share what is built.
+template <class T>
+class Pyramid {
+ public:
+  static constexpr uint32_t kTileLog = 5;
+
+  Pyramid(const T* texels, uint32_t w, uint32_t h) : tex_(texels) {
+    levels_.push_back({w, h, nullptr, nullptr, nullptr});
     while (w > 1 || h > 1) {
-      const Level& p = levels_.back();
-      const float* pmn = levels_.size() == 1 ? alpha_ : p.mn.get();
-      const float* pmx = levels_.size() == 1 ? alpha_ : p.mx.get();
-      const uint32_t w2 = (w + 1) / 2, h2 = (h + 1) / 2;
-      Level q{w2, h2, std::unique_ptr<float[]>(new float[size_t(w2) * h2]),
-              std::unique_ptr<float[]>(new float[size_t(w2) * h2])};
-      auto row = [&, w, h, w2](uint32_t y) {
-        const size_t r0 = size_t(2 * y) * w, r1 = size_t(std::min(2 * y + 1, h - 1)) * w;
-        for (uint32_t x = 0; x < w2; ++x) {
-          const uint32_t x0 = 2 * x, x1 = std::min(2 * x + 1, w - 1);
-          q.mn[size_t(y) * w2 + x] =
-              std::min(std::min(pmn[r0 + x0], pmn[r0 + x1]), std::min(pmn[r1 + x0], pmn[r1 + x1]));
-          q.mx[size_t(y) * w2 + x] =
-              std::max(std::max(pmx[r0 + x0], pmx[r0 + x1]), std::max(pmx[r1 + x0], pmx[r1 + x1]));
+      w = (w + 1) / 2, h = (h + 1) / 2;
+      const size_t n = size_t(w) * h;
+      // uninitialised: a page is touched only when a tile or cell on it is built
+      Level l{w, h, std::unique_ptr<T[]>(new T[n]), std::unique_ptr<T[]>(new T[n]), nullptr};
+      if (levels_.size() > kTileLog) l.state.reset(new std::atomic<uint8_t>[n]());
+      levels_.push_back(std::move(l));
+    }
+    top_tile_level_ = std::min<uint32_t>(kTileLog, uint32_t(levels_.size() - 1));
+    const Level& top = levels_[top_tile_level_];
+    tiles_x_ = levels_.size() > kTileLog ? top.w : 1;
+    tiles_.reset(new std::atomic<uint8_t>[size_t(tiles_x_) * (levels_.size() > kTileLog ? top.h : 1)]());
+  }
+
+  size_t levels() const { return levels_.size(); }
+  uint32_t width(size_t k) const { return levels_[k].w; }
+
+  // Min/max over cells [x0, x1] x [y0, y1] (valid) of level k, building what it reads.
+  void range(uint32_t k, int64_t x0, int64_t x1, int64_t y0, int64_t y1, double& lo, double& hi) const {
+    const Level& l = levels_[k];
+    if (k == 0) {
+      for (int64_t y = y0; y <= y1; ++y)
+        for (int64_t x = x0; x <= x1; ++x) {
+          const T v = tex_[size_t(y) * l.w + size_t(x)];
+          lo = std::min(lo, double(v)), hi = std::max(hi, double(v));
         }
-      };
-      if (workers && size_t(w2) * h2 >= 65536)
-        workers->parallel_for(h2, row);
-      else
-        for (uint32_t y = 0; y < h2; ++y) row(y);
-      levels_.push_back(std::move(q));
-      w = w2, h = h2;
+      return;
+    }
+    if (k <= kTileLog) {  // the tiles holding the cells (usually one)
+      const uint32_t s = top_tile_level_ - k;
+      for (int64_t ty = y0 >> s; ty <= (y1 >> s); ++ty)
+        for (int64_t tx = x0 >> s; tx <= (x1 >> s); ++tx) tile(uint32_t(tx), uint32_t(ty));
+    }
+    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
+    for (int64_t y = y0; y <= y1; ++y)
+      for (int64_t x = x0; x <= x1; ++x) {
+        if (k > kTileLog) cell(k, uint32_t(x), uint32_t(y));
+        const size_t at = size_t(y) * l.w + size_t(x);
+        mn = std::min(mn, l.mn[at]), mx = std::max(mx, l.mx[at]);
+      }
+    lo = std::min(lo, double(mn)), hi = std::max(hi, double(mx));
+  }
+
+ private:
+  struct Level {
+    uint32_t w, h;
+    std::unique_ptr<T[]> mn, mx;                    // written by the builds before they publish
+    std::unique_ptr<std::atomic<uint8_t>[]> state;  // per cell, levels above kTileLog
+  };
+
+  void tile(uint32_t tx, uint32_t ty) const {
+    std::atomic<uint8_t>& state = tiles_[size_t(ty) * tiles_x_ + tx];
+    if (state.load(std::memory_order_acquire) != 2) [[unlikely]]
+      once(state, [&] { build_tile(tx, ty); });
+  }
+  void cell(uint32_t k, uint32_t x, uint32_t y) const {
+    std::atomic<uint8_t>& state = levels_[k].state[size_t(y) * levels_[k].w + x];
+    if (state.load(std::memory_order_acquire) != 2) [[unlikely]]
+      once(state, [&] { build_cell(k, x, y); });
+  }
+  void ensure(uint32_t k, uint32_t x, uint32_t y) const {
+    if (k <= kTileLog) {
+      const uint32_t s = top_tile_level_ - k;
+      return tile(x >> s, y >> s);
+    }
+    cell(k, x, y);
+  }
+
+  // Levels 1..kTileLog (or the top) of one tile, each from the one below.
+  void build_tile(uint32_t tx, uint32_t ty) const {
+    const uint32_t top = top_tile_level_;
+    for (uint32_t k = 1; k <= top; ++k) {
+      const Level &l = levels_[k], &c = levels_[k - 1];
+      const T* cmn = k == 1 ? tex_ : c.mn.get();
+      const T* cmx = k == 1 ? tex_ : c.mx.get();
+      const uint32_t s = top - k;
+      const uint32_t xa = tx << s, xb = std::min(l.w, (tx + 1) << s);
+      const uint32_t ya = ty << s, yb = std::min(l.h, (ty + 1) << s);
+      for (uint32_t y = ya; y < yb; ++y) {
+        const size_t r0 = size_t(2 * y) * c.w, r1 = size_t(std::min(2 * y + 1, c.h - 1)) * c.w;
+        for (uint32_t x = xa; x < xb; ++x) {
+          const uint32_t x0 = 2 * x, x1 = std::min(2 * x + 1, c.w - 1);
+          l.mn[size_t(y) * l.w + x] =
+              std::min(std::min(cmn[r0 + x0], cmn[r0 + x1]), std::min(cmn[r1 + x0], cmn[r1 + x1]));
+          l.mx[size_t(y) * l.w + x] =
+              std::max(std::max(cmx[r0 + x0], cmx[r0 + x1]), std::max(cmx[r1 + x0], cmx[r1 + x1]));
+        }
+      }
     }
   }
 
-  const float* row(int64_t j) const { return alpha_ + size_t(j) * img_.width; }
+  // One cell above the tiles, from its (up to) four children.
+  void build_cell(uint32_t k, uint32_t x, uint32_t y) const {
+    const Level &l = levels_[k], &c = levels_[k - 1];
+    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
+    for (uint32_t cy = 2 * y; cy <= std::min(2 * y + 1, c.h - 1); ++cy)
+      for (uint32_t cx = 2 * x; cx <= std::min(2 * x + 1, c.w - 1); ++cx) {
+        ensure(k - 1, cx, cy);
+        mn = std::min(mn, c.mn[size_t(cy) * c.w + cx]);
+        mx = std::max(mx, c.mx[size_t(cy) * c.w + cx]);
+      }
+    l.mn[size_t(y) * l.w + x] = mn;
+    l.mx[size_t(y) * l.w + x] = mx;
+  }
+
+  const T* tex_;
+  std::vector<Level> levels_;
+  uint32_t top_tile_level_ = 0;  // min(kTileLog, the top level): what a tile build fills
+  uint32_t tiles_x_ = 1;
+  std::unique_ptr<std::atomic<uint8_t>[]> tiles_;
+};
+
+// One image with its addressing and min/max pyramid, in the image's own units: UNORM8 as
+// the byte values 0..255 with the cutoff (and border alpha) times 255, floats as they are.
+// Both are exact in double (a float cutoff times 255 has at most 32 significant bits), so a
+// value computed exactly compares with the cutoff exactly: no rounding of byte / 255.
+class Texture {
+ public:
+  Texture(const Image& img, const BakeOptions& opt)
+      : img_(img),
+        ax_{opt.address_u, img.width},
+        ay_{opt.address_v, img.height},
+        scale_(img.alpha_u8 ? 255.0 : 1.0),
+        border_(scale_ * double(opt.border_alpha)),
+        cutoff_(scale_ * double(opt.cutoff)),
+        max_abs_(img.alpha_u8 ? std::max(std::max(255.0, std::abs(border_)), std::abs(cutoff_)) : -1.0) {
+    if (img.alpha_u8)
+      p8_ = std::make_unique<Pyramid<uint8_t>>(img.alpha_u8, img.width, img.height);
+    else
+      pf_ = std::make_unique<Pyramid<float>>(img.alpha, img.width, img.height);
+  }
+
   uint32_t width() const { return img_.width; }
   uint32_t height() const { return img_.height; }
+  double cutoff() const { return cutoff_; }  // in the texture's units
+  double scale() const { return scale_; }    // units per alpha (255 or 1)
+  // The largest magnitude of a texel, the border and the cutoff (UNORM8), or -1 (floats).
+  double max_abs() const { return max_abs_; }
 
-  float texel(int64_t i, int64_t j) const {
+  // The texel at valid indices x, y.
+  double at(size_t x, size_t y) const {
+    const size_t i = y * img_.width + x;
+    return img_.alpha_u8 ? double(img_.alpha_u8[i]) : double(img_.alpha[i]);
+  }
+
+  double texel(int64_t i, int64_t j) const {
     const int64_t x = ax_.map(i), y = ay_.map(j);
     if (x < 0 || y < 0) return border_;
-    return alpha_[size_t(y) * img_.width + size_t(x)];
+    return at(size_t(x), size_t(y));
   }
 
   // Min/max of a superset of the texels that integer coordinates [x0, x1] x [y0, y1] reach.
-  void range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, float& lo, float& hi) const {
+  void range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, double& lo, double& hi) const {
     const Axis::Span sx = ax_.span(x0, x1), sy = ay_.span(y0, y1);
     if (sx.border || sy.border) lo = std::min(lo, border_), hi = std::max(hi, border_);
     for (int a = 0; a < sx.count; ++a)
@@ -182,176 +371,291 @@ class Texture {
   }
 
  private:
-  struct Level {
-    uint32_t w, h;
-    std::unique_ptr<float[]> mn, mx;  // every element written by the constructor
-  };
   // Over valid texel indices: the pyramid level where the rectangle spans at most 2 x 2 cells.
-  void block_range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, float& lo, float& hi) const {
+  void block_range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, double& lo, double& hi) const {
+    const size_t levels = p8_ ? p8_->levels() : pf_->levels();
     uint32_t k = 0;
-    while (k + 1 < levels_.size() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)) ++k;
-    const Level& l = levels_[k];
-    const float* mn = k ? l.mn.get() : alpha_;
-    const float* mx = k ? l.mx.get() : alpha_;
-    for (int64_t y = y0 >> k; y <= (y1 >> k); ++y)
-      for (int64_t x = x0 >> k; x <= (x1 >> k); ++x) {
-        lo = std::min(lo, mn[size_t(y) * l.w + size_t(x)]);
-        hi = std::max(hi, mx[size_t(y) * l.w + size_t(x)]);
-      }
+    while (k + 1 < levels && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1)) ++k;
+    if (p8_)
+      p8_->range(k, x0 >> k, x1 >> k, y0 >> k, y1 >> k, lo, hi);
+    else
+      pf_->range(k, x0 >> k, x1 >> k, y0 >> k, y1 >> k, lo, hi);
   }
 
   Image img_;
-  const float* alpha_ = nullptr;  // img_.alpha, or own_ for UNORM8 input
-  std::unique_ptr<float[]> own_;
   Axis ax_, ay_;
-  float border_;
-  std::vector<Level> levels_;
+  double scale_, border_, cutoff_, max_abs_;
+  std::unique_ptr<Pyramid<uint8_t>> p8_;
+  std::unique_ptr<Pyramid<float>> pf_;
 };
 
-struct P2 {
+struct P2 {  // texel space
   double x, y;
 };
 
+struct UV {
+  double u, v;
+};
+
+// The alpha's extremes over a closed triangle, in texture units. `ambiguous`: a candidate
+// extreme lay so close to the cutoff that its side could not be decided exactly (the
+// triangle is then unknown, which is always sound).
+struct Acc {
+  double lo = INFINITY, hi = -INFINITY;
+  bool ambiguous = false;
+  void take(double v) { lo = std::min(lo, v), hi = std::max(hi, v); }
+};
+
 // Exact min/max of the alpha over the closed triangle a, b, c (texel space) for one texture.
+//
+// Texel values (and so nearest filtering, centres, pyramid bounds) are exact. A value of the
+// bilinear surface computed in double may be off by rounding; one that is farther from the
+// cutoff than a generous bound of that error (band()) is on the side it appears to be on.
+// Nearer than that, the candidate point is recomputed with error-free arithmetic (corners;
+// crossings with centre lines when the crossing is representable) and the sign of f - C is
+// taken exactly: a tie counts as equal to the cutoff. Where that is impossible (stationary
+// points, inexact crossings), the triangle is marked ambiguous.
+//
+// With `stop_mixed`, the search ends as soon as the range is known to straddle the cutoff
+// (for `compare`): what the baker needs. alpha_ranges() takes every candidate.
 class Exact {
  public:
-  Exact(const Texture& t, Filter f) : t_(t), filter_(f) {}
+  Exact(const Texture& t, Filter f, Compare compare, bool stop_mixed)
+      : t_(t), filter_(f), compare_(compare), stop_mixed_(stop_mixed), C_(t.cutoff()) {}
 
-  void range(P2 a, P2 b, P2 c, double& lo, double& hi) const {
+  // a, b, c: the texel-space points of UV corners uv[0..2].
+  void range(P2 a, P2 b, P2 c, const UV* uv, Acc& acc) {
+    uv_ = uv;
     if (filter_ == Filter::Nearest)
-      nearest(a, b, c, lo, hi);
+      nearest(a, b, c, acc);
     else
-      bilinear(a, b, c, lo, hi);
+      bilinear(a, b, c, acc);
   }
 
-  // What the sampler returns at one point (nearest: the texel floor() picks).
-  double value(P2 p) const {
-    if (filter_ == Filter::Nearest) return t_.texel(int64_t(std::floor(p.x)), int64_t(std::floor(p.y)));
-    return f(p.x, p.y);
+  // The range already has values on both sides of the cutoff (or an undecidable one).
+  bool mixed(const Acc& acc) const {
+    if (acc.ambiguous) return true;
+    return compare_ == Compare::Greater ? acc.lo <= C_ && acc.hi > C_ : acc.lo < C_ && acc.hi >= C_;
+  }
+
+  // The sign of (alpha - cutoff) at one point (nearest: the texel floor() picks): -1, 0, 1,
+  // or 2 when it cannot be decided exactly.
+  int side(P2 p, UV uv) const {
+    if (filter_ == Filter::Nearest) {
+      const double v = t_.texel(int64_t(std::floor(p.x)), int64_t(std::floor(p.y)));
+      return v > C_ ? 1 : v < C_ ? -1 : 0;
+    }
+    const double x = p.x - 0.5, y = p.y - 0.5;
+    const double fx0 = std::floor(x), fy0 = std::floor(y);
+    double q[4];
+    quad(int64_t(fx0), int64_t(fy0), q);
+    const double fx = x - fx0, fy = y - fy0;
+    const double v = (q[0] * (1 - fx) + q[1] * fx) * (1 - fy) + (q[2] * (1 - fx) + q[3] * fx) * fy;
+    if (!(std::abs(v - C_) <= band(q, std::abs(p.x) + std::abs(p.y)))) return v > C_ ? 1 : -1;
+    return exact(p, uv) ? sign_at(q, int64_t(fx0), int64_t(fy0), p.x, p.y) : 2;
   }
 
  private:
+  bool done(const Acc& acc) const { return stop_mixed_ && mixed(acc); }
+
+  // p is exactly UV point uv times the image size (u * width rounded to nothing).
+  bool exact(P2 p, UV uv) const {
+    return std::fma(uv.u, double(t_.width()), -p.x) == 0 && std::fma(uv.v, double(t_.height()), -p.y) == 0;
+  }
+  bool exact_corner(P2 p, int corner) const { return uv_ && exact(p, uv_[corner]); }
+
   // The four texels of centre-grid cell (i, j): (i, j), (i+1, j), (i, j+1), (i+1, j+1).
-  void quad(int64_t i, int64_t j, double q[4]) const {
+  [[gnu::always_inline]] void quad(int64_t i, int64_t j, double q[4]) const {
     if (i >= 0 && j >= 0 && i + 1 < int64_t(t_.width()) && j + 1 < int64_t(t_.height())) {  // no addressing
-      const float* row = t_.row(j) + i;
-      q[0] = row[0], q[1] = row[1];
-      row += t_.width();
-      q[2] = row[0], q[3] = row[1];
+      q[0] = t_.at(size_t(i), size_t(j)), q[1] = t_.at(size_t(i) + 1, size_t(j));
+      q[2] = t_.at(size_t(i), size_t(j) + 1), q[3] = t_.at(size_t(i) + 1, size_t(j) + 1);
       return;
     }
     q[0] = t_.texel(i, j), q[1] = t_.texel(i + 1, j), q[2] = t_.texel(i, j + 1), q[3] = t_.texel(i + 1, j + 1);
   }
 
-  double f(double X, double Y) const {  // bilinear at texel-space point
-    const double x = X - 0.5, y = Y - 0.5;
-    const double fx0 = std::floor(x), fy0 = std::floor(y);
-    double q[4];
-    quad(int64_t(fx0), int64_t(fy0), q);
-    const double fx = x - fx0, fy = y - fy0;
-    return (q[0] * (1 - fx) + q[1] * fx) * (1 - fy) + (q[2] * (1 - fx) + q[3] * fx) * fy;
+  // A bound, far above the rounding of a bilinear value over taps q at coordinates of
+  // magnitude `mag` (evaluation: a few ulps of the largest tap; position: a few ulps of the
+  // coordinates times the slope, at most twice the largest tap per texel).
+  double band(const double q[4], double mag) const {
+    double s = t_.max_abs();
+    if (s < 0)  // float taps: this quad's
+      s = std::max(std::max(std::max(std::abs(q[0]), std::abs(q[1])), std::max(std::abs(q[2]), std::abs(q[3]))),
+                   std::abs(C_));
+    return 1e-11 * s * (1.0 + mag);
   }
 
-  static void take(double v, double& lo, double& hi) { lo = std::min(lo, v), hi = std::max(hi, v); }
+  // The exact sign of f - C at texel-space point (X, Y) of centre-grid cell (i, j) with taps q,
+  // or 2 when the cell coordinates are not exact or the point is outside the closed cell.
+  int sign_at(const double q[4], int64_t i, int64_t j, double X, double Y) const {
+    double x, y;
+    if (!exact_sub(X, double(i) + 0.5, x) || !exact_sub(Y, double(j) + 0.5, y)) return 2;
+    if (!(x >= 0 && x <= 1 && y >= 0 && y <= 1)) return 2;
+    return bilinear_sign(q, x, y, C_);
+  }
+
+  // Takes candidate value v (band bnd, see band()); near the cutoff,
+  // `where()` gives the exact sign of f - C there (or 2).
+  template <class Where>
+  void cand(double v, double bnd, Acc& acc, Where&& where) const {
+    if (!(std::abs(v - C_) <= bnd)) return acc.take(v);
+    const int s = where();
+    if (s == 2) {
+      acc.ambiguous = true;
+      return acc.take(v);
+    }
+    if (s == 0) return acc.take(C_);
+    acc.take(s > 0 ? std::max(v, std::nextafter(C_, INFINITY)) : std::min(v, std::nextafter(C_, -INFINITY)));
+  }
+
+  // A point where an edge p -> q meets a centre line X = k + 1/2 (axis 0) or Y = k + 1/2
+  // (axis 1), or an end (axis 2: p, 3: q).
+  struct Cut {
+    double t;
+    int axis;
+    bool operator<(const Cut& o) const { return t < o.t; }
+  };
+
+  // The exact sign of f - C at cut c of edge p -> q (corners ip, iq) in cell (i, j), or 2.
+  int cut_sign(const Cut& c, P2 p, P2 q, int ip, int iq, const double tq[4], int64_t i, int64_t j) const {
+    if (c.axis >= 2) {
+      const P2& e = c.axis == 2 ? p : q;
+      return exact_corner(e, c.axis == 2 ? ip : iq) ? sign_at(tq, i, j, e.x, e.y) : 2;
+    }
+    if (!exact_corner(p, ip) || !exact_corner(q, iq)) return 2;
+    // the crossing's other coordinate, if representable: from + t (to - from), t = (k - at) / d
+    const double pa = c.axis == 0 ? p.x : p.y, qa = c.axis == 0 ? q.x : q.y;
+    const double pb = c.axis == 0 ? p.y : p.x, qb = c.axis == 0 ? q.y : q.x;
+    const double k = std::floor(pa + c.t * (qa - pa)) + 0.5;  // within rounding of k + 1/2
+    double num, d, db, prod, other;
+    if (!exact_sub(k, pa, num) || !exact_sub(qa, pa, d) || d == 0) return 2;
+    const double t = num / d;
+    if (std::fma(t, d, -num) != 0) return 2;
+    if (!exact_sub(qb, pb, db) || !exact_mul(t, db, prod) || !exact_add(pb, prod, other)) return 2;
+    return c.axis == 0 ? sign_at(tq, i, j, k, other) : sign_at(tq, i, j, other, k);
+  }
 
   // Along segment p -> q: the ends, the crossings of the centre grid lines and the
   // stationary point of each piece.
-  void edge(P2 p, P2 q, double& lo, double& hi) const {
+  void edge(P2 p, P2 q, int ip, int iq, Acc& acc) const {
     const double dx = q.x - p.x, dy = q.y - p.y;
-    double ts[4096];
-    int n = 0;
-    ts[n++] = 0.0;
-    ts[n++] = 1.0;
-    auto crossings = [&](double from, double d) {  // t where from + t d = k + 1/2
-      if (d == 0) return;
-      const double a = std::min(from, from + d), b = std::max(from, from + d);
-      for (double k = std::ceil(a - 0.5); k + 0.5 <= b && n < 4000; k += 1.0) {
-        const double t = (k + 0.5 - from) / d;
-        if (t > 0 && t < 1) ts[n++] = t;
-      }
-    };
-    crossings(p.x, dx);
-    crossings(p.y, dy);
-    if (n >= 4000) {  // a very long edge: fall back to every texel the segment can reach
-      bbox_texels(std::min(p.x, q.x), std::max(p.x, q.x), std::min(p.y, q.y), std::max(p.y, q.y), lo, hi);
+    const double mag = std::abs(p.x) + std::abs(p.y) + std::abs(q.x) + std::abs(q.y);
+    const double lines = std::abs(dx) + std::abs(dy) + 2;  // at least the centre lines crossed
+    if (!(lines < 4000)) {  // a very long edge: fall back to every texel the segment can reach
+      bbox_texels(std::min(p.x, q.x), std::max(p.x, q.x), std::min(p.y, q.y), std::max(p.y, q.y), acc);
       return;
     }
+    constexpr int kOnStack = 128;
+    Cut on_stack[kOnStack];
+    std::unique_ptr<Cut[]> on_heap;
+    Cut* ts = on_stack;
+    if (lines + 2 > kOnStack) {
+      on_heap.reset(new Cut[size_t(lines) + 2]);
+      ts = on_heap.get();
+    }
+    int n = 0;
+    ts[n++] = {0.0, 2};
+    ts[n++] = {1.0, 3};
+    auto crossings = [&](double from, double d, int axis) {  // t where from + t d = k + 1/2
+      if (d == 0) return;
+      const double a = std::min(from, from + d), b = std::max(from, from + d);
+      for (double k = std::ceil(a - 0.5); k + 0.5 <= b; k += 1.0) {
+        const double t = (k + 0.5 - from) / d;
+        if (t > 0 && t < 1) ts[n++] = {t, axis};
+      }
+    };
+    crossings(p.x, dx, 0);
+    crossings(p.y, dy, 1);
     std::sort(ts, ts + n);
     // Each piece lies in one cell (the one holding its midpoint), where f = q0 + b x + c y +
     // d x y in cell coordinates: quadratic along the piece, evaluated at its ends and at its
     // stationary point.
     for (int k = 0; k + 1 < n; ++k) {
-      const double t0 = ts[k], t1 = ts[k + 1];
+      const double t0 = ts[k].t, t1 = ts[k + 1].t;
       if (t1 <= t0) continue;
       const double tm = 0.5 * (t0 + t1);
       const double ci = std::floor(p.x + tm * dx - 0.5), cj = std::floor(p.y + tm * dy - 0.5);
       double tq[4];
-      quad(int64_t(ci), int64_t(cj), tq);
+      const int64_t ii = int64_t(ci), jj = int64_t(cj);
+      quad(ii, jj, tq);
       const double kb = tq[1] - tq[0], kc = tq[2] - tq[0], kd = tq[0] - tq[1] - tq[2] + tq[3];
       const double ox = p.x - ci - 0.5, oy = p.y - cj - 0.5;  // p in cell coordinates
       auto at = [&](double t) {
         const double x = ox + t * dx, y = oy + t * dy;
         return tq[0] + kb * x + kc * y + kd * x * y;
       };
-      take(at(t0), lo, hi);
-      take(at(t1), lo, hi);
+      const double bnd = band(tq, mag);
+      cand(at(t0), bnd, acc, [&] { return cut_sign(ts[k], p, q, ip, iq, tq, ii, jj); });
+      cand(at(t1), bnd, acc, [&] { return cut_sign(ts[k + 1], p, q, ip, iq, tq, ii, jj); });
       const double gamma = kd * dx * dy, beta = kb * dx + kc * dy + kd * (ox * dy + oy * dx);  // in t
       if (gamma != 0) {
         const double t = -beta / (2 * gamma);
-        if (t > t0 && t < t1) take(at(t), lo, hi);
+        if (t > t0 && t < t1)
+          cand(at(t), bnd, acc, [] { return 2; });
+        else if (t > t0 - 1e-9 && t < t1 + 1e-9 && std::abs(at(t) - C_) <= bnd)
+          acc.ambiguous = true;  // a stationary point on the cutoff at a piece's end
       }
     }
   }
 
   // Every texel a bilinear footprint over the box can reach (a superset, for degenerate
   // extremes only).
-  void bbox_texels(double x0, double x1, double y0, double y1, double& lo, double& hi) const {
-    float l = INFINITY, h = -INFINITY;
+  void bbox_texels(double x0, double x1, double y0, double y1, Acc& acc) const {
+    double l = INFINITY, h = -INFINITY;
     t_.range(int64_t(std::floor(x0 - 0.5)), int64_t(std::floor(x1 - 0.5)) + 1, int64_t(std::floor(y0 - 0.5)),
              int64_t(std::floor(y1 - 0.5)) + 1, l, h);
-    take(l, lo, hi);
-    take(h, lo, hi);
+    acc.take(l);
+    acc.take(h);
   }
 
   // The triangle inside one cell of the centre grid: f = t00 + b x + c y + d x y there, with
   // its extremes at the corners or at an edge's stationary point.
-  bool one_cell(P2 a, P2 b, P2 c, double& lo, double& hi) const {
+  bool one_cell(P2 a, P2 b, P2 c, Acc& acc) const {
     const double i = std::floor(a.x - 0.5), j = std::floor(a.y - 0.5);
     if (std::floor(b.x - 0.5) != i || std::floor(c.x - 0.5) != i || std::floor(b.y - 0.5) != j ||
         std::floor(c.y - 0.5) != j)
       return false;
     const int64_t ii = int64_t(i), jj = int64_t(j);
-    const double t00 = t_.texel(ii, jj), t10 = t_.texel(ii + 1, jj), t01 = t_.texel(ii, jj + 1),
-                 t11 = t_.texel(ii + 1, jj + 1);
-    const double kb = t10 - t00, kc = t01 - t00, kd = t00 - t10 - t01 + t11;
-    auto at = [&](double x, double y) { return t00 + kb * x + kc * y + kd * x * y; };
+    double q[4];
+    quad(ii, jj, q);
+    const double kb = q[1] - q[0], kc = q[2] - q[0], kd = q[0] - q[1] - q[2] + q[3];
+    auto at = [&](double x, double y) { return q[0] + kb * x + kc * y + kd * x * y; };
     const double ox = i + 0.5, oy = j + 0.5;
+    const P2 w[3] = {a, b, c};
     const P2 v[3] = {{a.x - ox, a.y - oy}, {b.x - ox, b.y - oy}, {c.x - ox, c.y - oy}};
+    const double bnd =
+        band(q, std::abs(a.x) + std::abs(a.y) + std::abs(b.x) + std::abs(b.y) + std::abs(c.x) + std::abs(c.y));
     for (int e = 0; e < 3; ++e) {
-      const P2 p = v[e], q = v[(e + 1) % 3];
-      take(at(p.x, p.y), lo, hi);
-      const double dx = q.x - p.x, dy = q.y - p.y;
+      const P2 p = v[e], q2 = v[(e + 1) % 3];
+      cand(at(p.x, p.y), bnd, acc, [&] { return exact_corner(w[e], e) ? sign_at(q, ii, jj, w[e].x, w[e].y) : 2; });
+      const double dx = q2.x - p.x, dy = q2.y - p.y;
       const double gamma = kd * dx * dy, beta = kb * dx + kc * dy + kd * (p.x * dy + p.y * dx);
       if (gamma != 0) {
         const double t = -beta / (2 * gamma);
-        if (t > 0 && t < 1) take(at(p.x + t * dx, p.y + t * dy), lo, hi);
+        if (t > 0 && t < 1)
+          cand(at(p.x + t * dx, p.y + t * dy), bnd, acc, [] { return 2; });
+        else if (t > -1e-9 && t < 1 + 1e-9 && std::abs(at(p.x + t * dx, p.y + t * dy) - C_) <= bnd)
+          acc.ambiguous = true;
       }
     }
     return true;
   }
 
-  void bilinear(P2 a, P2 b, P2 c, double& lo, double& hi) const {
-    if (one_cell(a, b, c, lo, hi)) return;
-    edge(a, b, lo, hi);
-    edge(b, c, lo, hi);
-    edge(c, a, lo, hi);
+  void bilinear(P2 a, P2 b, P2 c, Acc& acc) const {
+    if (one_cell(a, b, c, acc)) return;
+    edge(a, b, 0, 1, acc);
+    if (done(acc)) return;
+    edge(b, c, 1, 2, acc);
+    if (done(acc)) return;
+    edge(c, a, 2, 0, acc);
+    if (done(acc)) return;
     // texel centres strictly inside (those on the boundary are on the edges)
     const double area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
     if (area == 0) return;
     const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
     const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
     if ((x1 - x0) * (y1 - y0) > 4.0e6) {  // huge: the pyramid bound of the box
-      bbox_texels(x0, x1, y0, y1, lo, hi);
+      bbox_texels(x0, x1, y0, y1, acc);
       return;
     }
     const double s = area > 0 ? 1.0 : -1.0;
@@ -374,7 +678,8 @@ class Exact {
       clip(c, a);
       if (empty || xl > xr) continue;
       const int64_t jrow = int64_t(cy - 0.5);
-      for (double cx = std::ceil(xl - 0.5) + 0.5; cx <= xr; cx += 1.0) take(t_.texel(int64_t(cx - 0.5), jrow), lo, hi);
+      for (double cx = std::ceil(xl - 0.5) + 0.5; cx <= xr; cx += 1.0) acc.take(t_.texel(int64_t(cx - 0.5), jrow));
+      if (done(acc)) return;
     }
   }
 
@@ -400,41 +705,47 @@ class Exact {
     return true;
   }
 
-  void nearest(P2 a, P2 b, P2 c, double& lo, double& hi) const {
+  void nearest(P2 a, P2 b, P2 c, Acc& acc) const {
     const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
     const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
     if (std::floor(x0) == std::floor(x1) && std::floor(y0) == std::floor(y1) && x0 != std::floor(x0) &&
         y0 != std::floor(y0)) {  // inside one open cell
-      take(t_.texel(int64_t(std::floor(x0)), int64_t(std::floor(y0))), lo, hi);
+      acc.take(t_.texel(int64_t(std::floor(x0)), int64_t(std::floor(y0))));
       return;
     }
     // cells touching the box; a coordinate on a cell edge touches both cells
     const int64_t i0 = int64_t(std::ceil(x0) - 1), i1 = int64_t(std::floor(x1));
     const int64_t j0 = int64_t(std::ceil(y0) - 1), j1 = int64_t(std::floor(y1));
     if ((i1 - i0 + 1) * (j1 - j0 + 1) > 4000000) {
-      float l = INFINITY, h = -INFINITY;
+      double l = INFINITY, h = -INFINITY;
       t_.range(i0, i1, j0, j1, l, h);
-      take(l, lo, hi);
-      take(h, lo, hi);
+      acc.take(l);
+      acc.take(h);
       return;
     }
-    for (int64_t j = j0; j <= j1; ++j)
+    for (int64_t j = j0; j <= j1; ++j) {
       for (int64_t i = i0; i <= i1; ++i)
-        if (touches(a, b, c, double(i), double(j))) take(t_.texel(i, j), lo, hi);
+        if (touches(a, b, c, double(i), double(j))) acc.take(t_.texel(i, j));
+      if (done(acc)) return;
+    }
   }
 
   const Texture& t_;
   Filter filter_;
+  Compare compare_;
+  bool stop_mixed_;
+  double C_;
+  const UV* uv_ = nullptr;  // the UV corners of the triangle range() is working on
 };
 
-struct UV {
-  double u, v;
-};
+P2 texel_point(UV p, const Texture& t) {
+  return {p.u * t.width(), p.v * t.height()};
+}
 
 class TriangleBaker {
  public:
   TriangleBaker(const std::vector<Texture>& textures, const BakeOptions& opt) : tex_(textures), opt_(opt) {
-    for (const Texture& t : textures) exact_.emplace_back(t, opt.filter);
+    for (const Texture& t : textures) exact_.emplace_back(t, opt.filter, opt.compare, true);
   }
 
   // Bakes the level-L states of subtree `index` at `depth` (depth < L, or 0) of the triangle
@@ -458,57 +769,67 @@ class TriangleBaker {
     node(point(a), point(b), point(cc), depth, index);
   }
 
-  // The side of an alpha value: true = opaque.
-  bool opaque(double a) const {
-    const bool above = opt_.compare == Compare::Greater ? a > opt_.cutoff : a >= opt_.cutoff;
-    return above == opt_.opaque_above;
-  }
-
  private:
   // A corner and the sides its samples fall on over the images: bit 0 opaque, bit 1
-  // transparent (3: the images disagree).
+  // transparent (3: the images disagree, or a sample too close to the cutoff to tell).
   struct Pt {
     UV uv;
     uint32_t side;
   };
 
+  // The side of alpha - cutoff with sign s (-1, 0, 1): true = opaque.
+  bool opaque_sign(int s) const {
+    const bool above = opt_.compare == Compare::Greater ? s > 0 : s >= 0;
+    return above == opt_.opaque_above;
+  }
+  // The side of a value v in texture units against that texture's cutoff C.
+  bool opaque(double v, double C) const { return opaque_sign(v > C ? 1 : v < C ? -1 : 0); }
+
   Pt point(UV p) const {
     uint32_t side = 0;
-    for (size_t m = 0; m < tex_.size(); ++m) side |= opaque(exact_[m].value(texel_point(p, tex_[m]))) ? 1u : 2u;
+    for (size_t m = 0; m < tex_.size(); ++m) {
+      const int s = exact_[m].side(texel_point(p, tex_[m]), p);
+      side |= s == 2 ? 3u : opaque_sign(s) ? 1u : 2u;
+    }
     return {p, side};
   }
 
-  // The state implied by an alpha range: T, O, or 2 for mixed.
-  int classify(double lo, double hi) const {
-    const bool olo = opaque(lo), ohi = opaque(hi);  // opaque() is monotone in the alpha
+  // The state implied by a range in one texture: T, O, or 2 for mixed.
+  int classify(double lo, double hi, double C) const {
+    const bool olo = opaque(lo, C), ohi = opaque(hi, C);  // opaque() is monotone in the value
     if (olo != ohi) return 2;
     return olo ? 1 : 0;
   }
+  // Every texture must give the same state.
+  static int combine(int s, int t) { return s < 0 ? t : s == t ? s : 2; }
 
-  static P2 texel_point(UV p, const Texture& t) { return {p.u * t.width(), p.v * t.height()}; }
-
-  // Superset bound of the alpha over the triangle's footprint in one texture; also reports
-  // the footprint's size in texels.
-  void bound(UV a, UV b, UV c, const Texture& t, double& lo, double& hi, double& extent) const {
+  // The state a superset bound of the alpha over the triangle's footprint proves in one
+  // texture; also reports the footprint's size in texels.
+  int bound(UV a, UV b, UV c, const Texture& t, double& extent) const {
     const P2 pa = texel_point(a, t), pb = texel_point(b, t), pc = texel_point(c, t);
     const double x0 = std::min({pa.x, pb.x, pc.x}), x1 = std::max({pa.x, pb.x, pc.x});
     const double y0 = std::min({pa.y, pb.y, pc.y}), y1 = std::max({pa.y, pb.y, pc.y});
     extent = std::max({extent, x1 - x0, y1 - y0});
-    float l = INFINITY, h = -INFINITY;
+    double l = INFINITY, h = -INFINITY;
     if (opt_.filter == Filter::Linear)
       t.range(int64_t(std::floor(x0 - 0.5)), int64_t(std::floor(x1 - 0.5)) + 1, int64_t(std::floor(y0 - 0.5)),
               int64_t(std::floor(y1 - 0.5)) + 1, l, h);
     else
       t.range(int64_t(std::ceil(x0) - 1), int64_t(std::floor(x1)), int64_t(std::ceil(y0) - 1), int64_t(std::floor(y1)),
               l, h);
-    lo = std::min(lo, double(l)), hi = std::max(hi, double(h));
+    return classify(l, h, t.cutoff());
   }
 
-  int exact(UV a, UV b, UV c) const {
-    double lo = INFINITY, hi = -INFINITY;
-    for (size_t m = 0; m < tex_.size(); ++m)
-      exact_[m].range(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), lo, hi);
-    return classify(lo, hi);
+  int exact(UV a, UV b, UV c) {
+    int s = -1;
+    const UV uv[3] = {a, b, c};
+    for (size_t m = 0; m < tex_.size(); ++m) {
+      Acc acc;
+      exact_[m].range(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), uv, acc);
+      s = combine(s, acc.ambiguous ? 2 : classify(acc.lo, acc.hi, tex_[m].cutoff()));
+      if (s == 2) return 2;
+    }
+    return s;
   }
 
   void fill(uint64_t first, uint64_t count, uint32_t state) {
@@ -527,9 +848,9 @@ class TriangleBaker {
   void node(const Pt& a, const Pt& b, const Pt& c, uint32_t depth, uint64_t index) {
     const uint64_t leaves = uint64_t(1) << (2 * (level_ - depth));
     if ((a.side | b.side | c.side) != 3) {  // the corners agree: try to prove the node uniform
-      double lo = INFINITY, hi = -INFINITY, extent = 0;
-      for (const Texture& t : tex_) bound(a.uv, b.uv, c.uv, t, lo, hi, extent);
-      int s = classify(lo, hi);
+      double extent = 0;
+      int s = -1;
+      for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
       if (s == 2 && (depth == level_ || extent <= kExactExtent)) s = exact(a.uv, b.uv, c.uv);
       if (s != 2) return fill(index * leaves, leaves, uint32_t(s));
       if (depth == level_) return fill(index, 1, unknown(a, b, c));
@@ -551,10 +872,10 @@ class TriangleBaker {
       case Promotion::ForceTransparent: return uint32_t(State::UnknownTransparent);
       case Promotion::Nearest: break;
     }
-    // the unknown variant of the state at the centroid (in the first image)
+    // the unknown variant of the state at the centroid (in the first image; undecided: opaque)
     const UV m{(a.uv.u + b.uv.u + c.uv.u) / 3, (a.uv.v + b.uv.v + c.uv.v) / 3};
-    return opaque(exact_[0].value(texel_point(m, tex_[0]))) ? uint32_t(State::UnknownOpaque)
-                                                            : uint32_t(State::UnknownTransparent);
+    const int s = exact_[0].side(texel_point(m, tex_[0]), m);
+    return s == 2 || opaque_sign(s) ? uint32_t(State::UnknownOpaque) : uint32_t(State::UnknownTransparent);
   }
 
   const std::vector<Texture>& tex_;
@@ -607,12 +928,18 @@ uint64_t array_bound(const uint8_t* levels, uint32_t triangle_count, Format form
 void alpha_ranges(uint32_t count, const double* uv, const Image* images, uint32_t image_count,
                   const BakeOptions& options, double* min_alpha, double* max_alpha) {
   std::vector<Texture> textures;
+  textures.reserve(image_count);
   for (uint32_t m = 0; m < image_count; ++m) textures.emplace_back(images[m], options);
   for (uint32_t k = 0; k < count; ++k) {
     double lo = INFINITY, hi = -INFINITY;
     for (const Texture& t : textures) {
-      auto p = [&](int c) { return P2{uv[6 * k + 2 * c] * t.width(), uv[6 * k + 2 * c + 1] * t.height()}; };
-      Exact(t, options.filter).range(p(0), p(1), p(2), lo, hi);
+      const UV c[3] = {{uv[6 * k], uv[6 * k + 1]}, {uv[6 * k + 2], uv[6 * k + 3]}, {uv[6 * k + 4], uv[6 * k + 5]}};
+      Acc acc;
+      Exact(t, options.filter, options.compare, false)
+          .range(texel_point(c[0], t), texel_point(c[1], t), texel_point(c[2], t), c, acc);
+      // back to alpha: a correctly rounded quotient, so a tie (exactly 255 * cutoff) is
+      // exactly the cutoff
+      lo = std::min(lo, acc.lo / t.scale()), hi = std::max(hi, acc.hi / t.scale());
     }
     min_alpha[k] = lo;
     max_alpha[k] = hi;
@@ -633,7 +960,7 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
   detail::Workers workers(opt.threads);
   std::vector<Texture> textures;
   textures.reserve(in.image_count);
-  for (uint32_t m = 0; m < in.image_count; ++m) textures.emplace_back(in.images[m], opt, &workers);
+  for (uint32_t m = 0; m < in.image_count; ++m) textures.emplace_back(in.images[m], opt);
 
   // Distinct bakes: bit-identical UVs (in index order) and level, in first-use order.
   struct Key {

@@ -10,12 +10,13 @@ test (edge crossings, centres inside, single-cell shortcut, pyramids).
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from microbake import omm
+from microbake import grid, omm
 
 from .omm_vectors import micro_uvs
 
@@ -213,3 +214,172 @@ def test_uniform_texture_gives_special_indices_or_blocks():
     assert omm.bake(idx, uvs, np.zeros((8, 8)), level=3).indices[0] == -1
     off = omm.bake(idx, uvs, np.zeros((8, 8)), level=3, special_indices=False)
     assert off.indices[0] == 0 and off.omm_count == 1 and set(off.states(0)) == {0}
+
+
+# ---- exact ties (UNORM8): the sampled alpha equals the cutoff exactly somewhere ----------
+
+# issue 10 (6): bilinear alpha at texel-space (2, 2) is (231 + 25 + 224 + 30) / 1020 = 0.5
+# exactly, the triangle's minimum; everywhere else it is above.
+TIE_ALPHA = np.array([[255, 231, 25, 0], [255, 231, 25, 0], [255, 224, 30, 0], [255, 224, 30, 0]], np.uint8)
+TIE_UVS = np.array([[0.5, 0.5], [0.25, 0.5], [0.25, 0.75]], np.float32)
+
+
+def _tie_bake(alpha, compare):
+    return omm.bake(
+        np.array([[0, 1, 2]]), TIE_UVS, alpha, level=0, format=4, compare=compare, address="clamp", filter="linear"
+    )
+
+
+def test_exact_tie_minimum_under_gt_is_unknown():
+    # "gt": the point at the cutoff is transparent, the rest opaque: unknown-opaque
+    assert _tie_bake(TIE_ALPHA, "gt").indices.tolist() == [-4]
+    # "ge": every point is opaque, the tie included
+    assert _tie_bake(TIE_ALPHA, "ge").indices.tolist() == [-2]
+    lo, hi = omm.alpha_ranges(TIE_UVS[None], TIE_ALPHA, address="clamp")
+    assert lo[0] == 0.5 and hi[0] > 0.5
+
+
+def test_exact_tie_maximum_under_ge_is_unknown():
+    inverted = (255 - TIE_ALPHA).astype(np.uint8)  # the tie is now the maximum: 0.5 exactly
+    assert _tie_bake(inverted, "gt").indices.tolist() == [-1]  # nowhere above: transparent
+    assert _tie_bake(inverted, "ge").indices.tolist() == [-4]  # opaque at one point only
+    lo, hi = omm.alpha_ranges(TIE_UVS[None], inverted, address="clamp")
+    assert hi[0] == 0.5 and lo[0] < 0.5
+
+
+def _random_ties(rng, count):
+    """(count, 4) random bytes with every row summing to 510 (bilinear mean exactly 0.5)."""
+    rows = np.zeros((0, 4), np.int64)
+    while len(rows) < count:
+        abc = rng.integers(0, 256, (2 * count, 3))
+        d = 510 - abc.sum(axis=1)
+        ok = (d >= 0) & (d <= 255)
+        rows = np.concatenate([rows, np.column_stack([abc[ok], d[ok]])])
+    return rows[:count]
+
+
+def test_random_exact_ties_are_exact():
+    """65,536 random 4-tap ties, each at the shared corner of its own 2 x 2 block: the range
+    of the point is exactly the cutoff, so "gt" calls it transparent and "ge" opaque."""
+    rng = np.random.default_rng(10)
+    n = 256  # blocks per side
+    taps = _random_ties(rng, n * n).reshape(n, n, 2, 2)
+    alpha = taps.transpose(0, 2, 1, 3).reshape(2 * n, 2 * n).astype(np.uint8)
+    by, bx = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    centre = np.stack([(2 * bx + 1) / (2 * n), (2 * by + 1) / (2 * n)], axis=-1).reshape(-1, 2)
+    lo, hi = omm.alpha_ranges(np.repeat(centre[:, None, :], 3, axis=1), alpha, address="clamp")
+    assert np.all(lo == 0.5) and np.all(hi == 0.5)
+    uvs = np.repeat(centre, 3, axis=0).astype(np.float32)  # point triangles
+    idx = np.arange(len(uvs)).reshape(-1, 3)
+    gt = omm.bake(idx, uvs, alpha, level=0, compare="gt", address="clamp", filter="linear")
+    ge = omm.bake(idx, uvs, alpha, level=0, compare="ge", address="clamp", filter="linear")
+    assert np.all(gt.indices == -1) and np.all(ge.indices == -2)
+
+
+def _exact_value(alpha):
+    def value(i, j, mu, mv):
+        x, y = address(i, alpha.shape[1], mu), address(j, alpha.shape[0], mv)
+        return Fraction(0) if x is None or y is None else Fraction(int(alpha[y, x]), 255)
+
+    return value
+
+
+def exact_oracle(tri, alpha, filt, mu, mv):
+    """The oracle above in rational arithmetic: the exact range over the closed triangle."""
+    h, w = alpha.shape
+    value = _exact_value(alpha)
+    p = [(u * w, v * h) for u, v in tri]
+    xs, ys = [q[0] for q in p], [q[1] for q in p]
+    lo = hi = None
+
+    def take(a):
+        nonlocal lo, hi
+        lo = a if lo is None else min(lo, a)
+        hi = a if hi is None else max(hi, a)
+
+    if filt == "nearest":
+        for j in range(math.floor(min(ys)) - 1, math.floor(max(ys)) + 1):
+            for i in range(math.floor(min(xs)) - 1, math.floor(max(xs)) + 1):
+                if clip(p, i, i + 1, j, j + 1):
+                    take(value(i, j, mu, mv))
+        return lo, hi
+    half = Fraction(1, 2)
+    for j in range(math.floor(min(ys) - half) - 1, math.floor(max(ys) - half) + 1):
+        for i in range(math.floor(min(xs) - half) - 1, math.floor(max(xs) - half) + 1):
+            piece = clip(p, i + half, i + 1 + half, j + half, j + 1 + half)
+            if not piece:
+                continue
+            t00, t10 = value(i, j, mu, mv), value(i + 1, j, mu, mv)
+            t01, t11 = value(i, j + 1, mu, mv), value(i + 1, j + 1, mu, mv)
+
+            def f(x, y, t00=t00, t10=t10, t01=t01, t11=t11, i=i, j=j):
+                fx, fy = x - i - half, y - j - half
+                return (t00 * (1 - fx) + t10 * fx) * (1 - fy) + (t01 * (1 - fx) + t11 * fx) * fy
+
+            for k in range(len(piece)):
+                a, b = piece[k - 1], piece[k]
+                take(f(*b))
+                f0, fm, f1 = f(*a), f((a[0] + b[0]) / 2, (a[1] + b[1]) / 2), f(*b)
+                g = 2 * (f0 + f1 - 2 * fm)
+                if g != 0:
+                    s = -(f1 - f0 - g) / (2 * g)
+                    if 0 < s < 1:
+                        take(f(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])))
+    return lo, hi
+
+
+# UVs on quarter-texel positions of a 4-texel-wide image, bytes that make ties likely
+quarter = st.integers(-4, 20).map(lambda k: k / 16)
+tie_bytes = st.sampled_from([0, 25, 31, 64, 127, 128, 191, 224, 230, 255])  # pairs summing to 255
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    alpha=st.lists(tie_bytes, min_size=16, max_size=16),
+    tris=st.lists(st.lists(st.tuples(quarter, quarter), min_size=3, max_size=3), min_size=1, max_size=2),
+    level=st.integers(0, 2),
+    filt=st.sampled_from(["linear", "linear", "nearest"]),
+    modes=st.tuples(st.sampled_from(MODES), st.sampled_from(MODES)),
+    compare=st.sampled_from(["gt", "ge"]),
+    opaque_above=st.booleans(),
+    cutoff=st.sampled_from([0.5, 0.25, 0.75, 0.375]),
+)
+def test_claimed_states_hold_exactly_at_ties(alpha, tris, level, filt, modes, compare, opaque_above, cutoff):
+    """UNORM8 and dyadic UVs: every claimed state checked in exact rational arithmetic (no
+    tolerance): a known state holds at every point, a point at the cutoff included."""
+    a = np.array(alpha, np.uint8).reshape(4, 4)
+    uvs = np.array([p for t in tris for p in t], dtype=np.float32)
+    idx = np.arange(len(uvs), dtype=np.uint32).reshape(-1, 3)
+    b = omm.bake(
+        idx,
+        uvs,
+        a,
+        level=level,
+        cutoff=cutoff,
+        compare=compare,
+        opaque_above=opaque_above,
+        filter=filt,
+        address=modes,
+        promotion="force-opaque",
+    )
+    c = Fraction(cutoff)
+    n = 1 << level
+    tab = grid.bird_triangles_table(level).reshape(-1, 7)
+    for t in range(len(idx)):
+        corners = [tuple(Fraction(float(x)) for x in uvs[k]) for k in idx[t]]
+        states = b.states(t)
+        for m in range(4**level):
+            tri = []
+            for k in range(3):
+                u, v = int(tab[m, 2 * k]), int(tab[m, 2 * k + 1])
+                tri.append(
+                    tuple((((n - u - v) * corners[0][d]) + u * corners[1][d] + v * corners[2][d]) / n for d in (0, 1))
+                )
+            lo, hi = exact_oracle(tri, a, filt, modes[0], modes[1])
+            s = int(states[m])
+            if s >= 2:
+                continue
+            above_all = lo > c if compare == "gt" else lo >= c
+            below_all = hi <= c if compare == "gt" else hi < c
+            opaque_side, other_side = (above_all, below_all) if opaque_above else (below_all, above_all)
+            assert opaque_side if s == 1 else other_side, (t, m, tri, lo, hi, s)

@@ -10,8 +10,13 @@
 // micro-triangle touches; bilinear - the bilinear surface over the micro-triangle, whose
 // extremes lie at its corners, at texel centres inside it, or on its edges (at crossings of
 // the texel-centre grid lines or where the edge's quadratic is stationary). Everything else
-// is unknown. Uniform regions are resolved high in the bird-curve hierarchy from min/max
-// pyramids of the texels, so the work follows the alpha contour.
+// is unknown. Ties are exact: UNORM8 texels are compared in byte units against 255 * cutoff
+// (both exact in double), values within rounding of the cutoff are re-evaluated with
+// error-free arithmetic, and a point exactly at the cutoff is transparent under Greater,
+// opaque under GreaterEqual; a value that cannot be placed exactly makes the micro-triangle
+// unknown. Uniform regions are resolved high in the bird-curve hierarchy from min/max
+// pyramids of the texels (built per tile on first use, so a call pays for the texels its
+// triangles reach), so the work follows the alpha contour.
 #pragma once
 
 #include <cstddef>

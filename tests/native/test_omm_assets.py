@@ -207,6 +207,25 @@ def test_obj_with_texture_flips_v(tmp_path):
         omm_assets.bake_asset(tmp_path / "nouv.obj", texture=tmp_path / "x.png")
 
 
+def _tie_png(tmp_path: Path) -> Path:
+    """The 4 x 4 alpha of the exact-tie case (tests/native/test_omm_properties.py) as an RGBA PNG."""
+    alpha = np.array([[255, 231, 25, 0], [255, 231, 25, 0], [255, 224, 30, 0], [255, 224, 30, 0]], np.uint8)
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[..., 3] = alpha
+    images.save_png(tmp_path / "tie.png", rgba)
+    return tmp_path / "tie.png"
+
+
+def test_8_bit_textures_compare_exactly_at_ties(tmp_path):
+    # UVs (0.5, 0.5), (0.25, 0.5), (0.25, 0.75): the alpha is 0.5 exactly at the first corner
+    png = _tie_png(tmp_path)
+    assert np.array_equal(images.load_alpha(png).alpha_u8[:, 1], [231, 231, 224, 224])
+    (tmp_path / "t.obj").write_text("vt 0.5 0.5\nvt 0.25 0.5\nvt 0.25 0.25\nv 0 0 0\nf 1/1 1/2 1/3\n")
+    for compare, want in (("gt", -4), ("ge", -2)):
+        asset = omm_assets.bake_asset(tmp_path / "t.obj", texture=png, level=0, compare=compare, address="clamp")
+        assert asset.primitives[0].bake.indices.tolist() == [want], compare
+
+
 def test_unreadable_texture(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"not a png")
     (tmp_path / "m.obj").write_text("vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 1/2 1/3\n")

@@ -27,12 +27,15 @@ class ImageError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class Alpha:
     """``alpha``: (height, width) float32 in 0..1; ``has_alpha``: the image had an alpha
-    channel (else ``alpha`` is all ones); ``channel``: the channel that was read."""
+    channel (else ``alpha`` is all ones); ``channel``: the channel that was read;
+    ``alpha_u8``: the same values as the image's bytes (alpha = byte / 255) when it is 8-bit,
+    which the baker compares with the cutoff exactly (``alpha`` is their float32 rounding)."""
 
     alpha: npt.NDArray[np.float32]
     has_alpha: bool
     channel: int
     source: str
+    alpha_u8: npt.NDArray[np.uint8] | None = None
 
 
 def _oiio() -> Any:
@@ -62,15 +65,18 @@ def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alph
     if ch < 0:
         return Alpha(np.ones((spec.height, spec.width), np.float32), False, -1, p)
     base = str(spec.format).lower()
+    u8 = None
     if base in ("uint8", "uint16"):
         px = buf.get_pixels(oiio.UINT8 if base == "uint8" else oiio.UINT16)
         scale = np.float32(255 if base == "uint8" else 65535)
         a = px[:, :, ch].astype(np.float32) / scale
+        if base == "uint8":
+            u8 = np.ascontiguousarray(px[:, :, ch], np.uint8)
     else:
         a = np.asarray(buf.get_pixels(oiio.FLOAT)[:, :, ch], np.float32)
     if buf.has_error:
         raise ImageError(f"cannot decode texture {p}: {buf.geterror().strip()}")
-    return Alpha(np.ascontiguousarray(a), True, ch, p)
+    return Alpha(np.ascontiguousarray(a), True, ch, p, u8)
 
 
 def load_alpha_bytes(data: bytes, suffix: str, name: str, channel: int | None = None) -> Alpha:

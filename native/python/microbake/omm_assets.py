@@ -250,7 +250,8 @@ def bake_asset(
         a = images.load_alpha(texture)
         if not a.has_alpha:
             warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
-        chain = images.mip_chain(a.alpha, mips)
+        # one 8-bit image: its bytes, compared with the cutoff exactly
+        chain = [a.alpha_u8] if mips == 1 and a.alpha_u8 is not None else images.mip_chain(a.alpha, mips)
         if progress:
             progress(0, 1, f"{path.name}")
         b = omm.bake(
@@ -359,18 +360,22 @@ def bake_asset(
                     f" baseColorFactor alone ({factor}), so the result is uniform"
                 )
             alpha = a.alpha * np.float32(factor) if factor != 1.0 else a.alpha
+            exact_bytes = a.alpha_u8 if factor == 1.0 else None
         else:
             alpha = np.full((1, 1), factor, np.float32)
+            exact_bytes = None
         cut = (
             cutoff
             if cutoff is not None
             else (0.5 if mat.get("alphaMode") == "BLEND" else float(mat.get("alphaCutoff", 0.5)))
         )
         cmp_ = compare or "ge"
+        # one 8-bit image at factor 1: its bytes, compared with the cutoff exactly
+        chain = [exact_bytes] if mips == 1 and exact_bytes is not None else images.mip_chain(alpha, mips)
         b = omm.bake(
             idx,
             uv,
-            images.mip_chain(alpha, mips),
+            chain,
             level=levels_for(idx, uv, alpha.shape),
             cutoff=cut,
             compare=cmp_,

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import NoReturn
 
 import typer
+
+from microbake.gltf import atomic_write
 
 EXIT_OK, EXIT_INVALID, EXIT_UNREADABLE = 0, 1, 2
 
@@ -40,14 +40,11 @@ def read_input(path: Path) -> bytes:
 
 
 def write_output(path: Path, data: bytes) -> None:
-    """Atomic: a temporary file beside the target, fsynced, then renamed over it."""
-    directory = path.parent if str(path.parent) else Path(".")
+    """Atomic: a temporary file beside the target, fsynced, then renamed over it; the mode a
+    plain ``open()`` would give (``gltf.atomic_write``)."""
+    if not path.parent.is_dir():
+        fail(f"cannot write {path}: no such directory", code=EXIT_UNREADABLE)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=directory)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        atomic_write(path, data)
     except OSError as e:
         fail(f"cannot write {path}: {e.strerror or e}", code=EXIT_UNREADABLE)

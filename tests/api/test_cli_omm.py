@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import json
+import stat
+import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from microbake import bary, gltf
 
+from ..dmm_fixtures import displacement_bary
 from ..native.gltf_check import check, check_glb_container
-from .test_cli import run
+from .test_cli import EXE, run
 
 ASSETS = Path(__file__).resolve().parents[3] / "shared" / "assets" / "omm"
 GVF = ASSETS / "GlassVaseFlowers" / "glTF" / "GlassVaseFlowers.gltf"
@@ -124,3 +128,29 @@ def test_budget_too_small_keeps_the_existing_output(tmp_path: Path) -> None:
     )
     assert r.returncode == 1 and "array budget too small" in r.stderr
     assert keep.read_bytes() == b"old"
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_outputs_get_the_mode_open_would_give(tmp_path: Path, umask: int) -> None:
+    """Every file the CLI writes is 0o666 less the umask (a temporary file's 0o600 had
+    survived the rename into place)."""
+
+    def run_masked(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=60, umask=umask)
+
+    r = run_masked(
+        "omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "a.glb"),
+        "--stats-json", str(tmp_path / "a.json"), "--preview", str(tmp_path / "a.png"),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert run_masked("omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "b.gltf")).returncode == 0
+    assert run_masked("omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "c.bary")).returncode == 0
+    src = tmp_path / "src" / "in.bary"
+    src.parent.mkdir()
+    src.write_bytes(displacement_bary(w=2, h=2, level=3)[0])
+    r = run_masked("dmm", "compress", str(src), "-o", str(tmp_path / "d.bary"))
+    assert r.returncode == 0, r.stderr
+    names = ["a.glb", "a.json", "a.png", "b.gltf", "b.bin", "c.bary", "d.bary"]
+    modes = {n: stat.S_IMODE((tmp_path / n).stat().st_mode) for n in names}
+    assert modes == dict.fromkeys(names, 0o666 & ~umask)
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left

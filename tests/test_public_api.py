@@ -82,8 +82,8 @@ def test_dispc1_and_dmm_public_api() -> None:
 
 def test_omm_public_api() -> None:
     assert set(omm.__all__) == {
-        "ADDRESS_MODES", "DESCRIPTOR_DTYPE", "MAX_LEVEL", "USAGE_DTYPE", "Bake", "OmmError", "State",
-        "alpha_ranges", "auto_levels", "bake", "block_bytes", "decode_block", "to_bary",
+        "ADDRESS_MODES", "DESCRIPTOR_DTYPE", "MAX_LEVEL", "NOTHING_TO_STORE", "USAGE_DTYPE", "Bake", "OmmError",
+        "State", "alpha_ranges", "auto_levels", "bake", "block_bytes", "decode_block", "to_bary",
     }  # fmt: skip
     assert all(hasattr(omm, n) for n in omm.__all__)
 

@@ -23,7 +23,7 @@ from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
 __all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
 
 # Part of every cache key: a new baker or codec version never reuses old results.
-BAKER_VERSION = f"microbake-{__version__}-omm1-dispc1"
+BAKER_VERSION = f"microbake-{__version__}-omm2-dispc1"  # omm2: exact ties, no empty .bary
 
 Progress = Callable[[float, str], None]
 
@@ -156,9 +156,15 @@ def _omm(
     stem = PurePosixPath(name).stem
     stats = asset.stats()
     stats["source"] = name
-    bary_bytes = asset.to_bary()
-    validation = _validation(bary_bytes)
-    outputs = [Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, validation)]
+    outputs = []
+    if asset.has_omms:
+        bary_bytes = asset.to_bary()
+        validation = _validation(bary_bytes)
+        outputs.append(Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, validation))
+    else:  # a .bary without triangles is invalid: the index buffers are the whole answer
+        where = "the .omm.glb carries the special indices" if asset.kind == "gltf" else "see stats.json"
+        stats["warnings"] = [*stats["warnings"], f"no .bary written: {omm.NOTHING_TO_STORE}; {where}"]
+        validation = {"valid": True, "strict_valid": True, "problems": [], "bary": None}
     if asset.kind == "gltf":
         glb = asset.to_gltf().to_glb()
         outputs.insert(

@@ -128,6 +128,8 @@ def bake_cmd(
             omm_assets.write_raw(asset, raw_dir)
         if preview is not None:
             images.save_png(preview, omm_assets.render_preview(asset))
+    except omm.OmmError as e:  # a .bary when every triangle is uniform
+        fail(f"{output}: {e}", code=EXIT_INVALID)
     except (OSError, images.ImageError, gltf.GltfError) as e:
         fail(f"cannot write the outputs: {e}", code=EXIT_UNREADABLE)
     stats = asset.stats()

@@ -86,7 +86,12 @@ def test_errors_are_one_line_with_exit_codes(tmp_path: Path) -> None:
         (("omm", "bake", str(tmp_path / "nouv.obj"), "--texture", str(LEAF_PNG)), 1, "no texture coordinates"),
         (("omm", "bake", str(tmp_path / "m.obj"), "--texture", str(tmp_path / "bad.png")), 2, "cannot read texture"),
         (("omm", "bake", str(GVF), "--level", "13"), 2, "0..12"),
-        (("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "--format", "4", "-o", str(keep)), 0, ""),
+        # the budget fits only at level 0, where every triangle is a special index: no .bary
+        (
+            ("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "--format", "4", "-o", str(keep)),
+            1,
+            "nothing to store: every triangle is uniform",
+        ),
         (("omm", "bake", str(tmp_path / "missing.glb")), 2, "no such file"),
         (("omm", "bake", str(GVF), "-o", str(tmp_path / "x.png")), 2, ".gltf, .glb or .bary"),
         (("omm", "bake", str(GVF), "--address", "tile"), 2, "--address"),
@@ -97,15 +102,15 @@ def test_errors_are_one_line_with_exit_codes(tmp_path: Path) -> None:
         if code:
             errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
             assert len(errors) == 1 and message in errors[0], r.stderr
-    assert keep.read_bytes() != b"old"  # the budget case fitted at a lower level and wrote
+    assert keep.read_bytes() == b"old"  # the refused .bary left the existing file alone
 
 
 def test_budget_too_small_keeps_the_existing_output(tmp_path: Path) -> None:
     keep = tmp_path / "keep.bary"
     keep.write_bytes(b"old")
     r = run("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "-o", str(keep))
-    assert r.returncode == 0  # level 0 is all special indices: 0 bytes fit
-    keep.write_bytes(b"old")
+    assert r.returncode == 1  # level 0 is all special indices: 0 bytes fit, nothing to store
+    assert "nothing to store" in r.stderr and keep.read_bytes() == b"old"
     (tmp_path / "m.obj").write_text("vt 0.1 0.1\nvt 0.9 0.1\nvt 0.1 0.9\nf 1/1 1/2 1/3\n")
     rng = np.random.default_rng(0)
     noise = np.dstack([np.zeros((64, 64, 3), np.uint8), (rng.random((64, 64)) * 255).astype(np.uint8)])
@@ -154,3 +159,22 @@ def test_outputs_get_the_mode_open_would_give(tmp_path: Path, umask: int) -> Non
     modes = {n: stat.S_IMODE((tmp_path / n).stat().st_mode) for n in names}
     assert modes == dict.fromkeys(names, 0o666 & ~umask)
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+ABM = ASSETS / "AlphaBlendModeTest" / "glTF" / "AlphaBlendModeTest.gltf"
+
+
+@pytest.mark.parametrize("args", [["--level", "0"], ["--level", "4", "--max-array-bytes", "0"]])
+def test_bary_with_nothing_to_store_is_refused(tmp_path: Path, args: list[str]) -> None:
+    out = tmp_path / "x.bary"
+    r = run("omm", "bake", str(ABM), *args, "-o", str(out))
+    assert r.returncode == 1
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+    assert errors == [r.stderr.splitlines()[-1]]  # one line, the last
+    assert errors[0].startswith(f"error: {out}: nothing to store: every triangle is uniform")
+    assert list(tmp_path.iterdir()) == []  # no file, no temporary file
+    # the glTF output carries the special indices
+    r = run("omm", "bake", str(ABM), *args, "-o", str(tmp_path / "x.glb"))
+    assert r.returncode == 0, r.stderr
+    decoded = check(gltf.load(tmp_path / "x.glb"))
+    assert decoded and all(kind == "special" for p in decoded for kind, _ in p["states"])

@@ -32,8 +32,10 @@ def check(doc: gltf.Document) -> list[dict[str, Any]]:
     assert EXT in js.get("extensionsUsed", []) and EXT not in js.get("extensionsRequired", [])
     views, accs = js["bufferViews"], js["accessors"]
     for i, v in enumerate(views):
+        assert v["byteLength"] >= 1, f"bufferView {i} is empty (glTF: byteLength >= 1)"
         assert v.get("byteOffset", 0) + v["byteLength"] <= len(doc.buffers[v["buffer"]]), f"bufferView {i}"
     maps = js["extensions"][EXT]["micromaps"]
+    assert maps, "a primitive's micromap is required, so micromaps[] is never empty"
     records = []
     for m in maps:
         dv, tv = views[m["data"]], views[m["triangles"]]

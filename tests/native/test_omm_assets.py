@@ -266,3 +266,40 @@ def test_textures_load_through_openimageio(tmp_path, suffix):
         assert np.allclose(got.alpha, want, atol=1e-3)  # half floats
     else:
         assert np.array_equal(got.alpha, want)
+
+
+ABM = ASSETS / "AlphaBlendModeTest" / "glTF" / "AlphaBlendModeTest.gltf"
+
+
+def test_every_triangle_uniform_gives_no_bary_and_a_valid_glb(tmp_path):
+    asset = omm_assets.bake_asset(ABM, level=0)  # level 0: every block is a special index
+    assert len(asset.primitives) == 3 and not asset.has_omms
+    with pytest.raises(omm.OmmError, match="nothing to store: every triangle is uniform"):
+        asset.to_bary()
+    with pytest.raises(omm.OmmError, match="nothing to store: every triangle is uniform"):
+        asset.write(tmp_path / "x.bary")
+    assert list(tmp_path.iterdir()) == []  # nothing written, no temporary file
+    asset.write(tmp_path / "x.glb")
+    doc = gltf.load(tmp_path / "x.glb")
+    decoded = check(doc)
+    assert [s for p in decoded for s in p["states"]] == [("special", 3)] * 6  # UO, every triangle
+    (placeholder,) = doc.json["extensions"][omm_assets.EXTENSION]["micromaps"]  # one, shared
+    assert placeholder["usageCounts"] == [1] and placeholder["usageLevels"] == [0]
+
+
+def test_a_uniform_primitive_names_another_primitives_micromap(tmp_path):
+    asset = omm_assets.bake_asset(GVF, level=2, include_blend=True)
+    flowers, glass = asset.primitives
+    assert flowers.bake.omm_count > 0 and glass.bake.omm_count == 0 and np.all(glass.bake.indices == -1)
+    asset.write(tmp_path / "x.glb")
+    doc = gltf.load(tmp_path / "x.glb")
+    decoded = check(doc)
+    assert len(doc.json["extensions"][omm_assets.EXTENSION]["micromaps"]) == 1
+    ext = [
+        doc.json["meshes"][p.mesh]["primitives"][p.primitive]["extensions"][omm_assets.EXTENSION]
+        for p in (flowers, glass)
+    ]
+    assert ext[0]["micromap"] == ext[1]["micromap"] == 0
+    assert decoded[1]["states"] == [("special", 0)] * len(glass.bake.indices)
+    data = asset.to_bary()  # the flowers have OMMs: the .bary is written, and valid
+    assert not bary.validate(data)

@@ -113,3 +113,14 @@ def test_progress_reports_the_bakers_counters():
     assert all(0 <= d <= t == total for d, t in seen[1:]) and [d for d, _ in seen] == sorted(d for d, _ in seen)
     plain = omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2)
     assert plain.array == b.array
+
+
+def test_a_bary_of_special_indices_only_is_refused():
+    uvs = np.array([[0, 0], [1, 0], [0, 1]], np.float32)
+    b = omm.bake(np.arange(3).reshape(1, 3), uvs, np.ones((8, 8), np.float32), level=3)
+    assert b.omm_count == 0 and b.indices.tolist() == [-2]
+    with pytest.raises(omm.OmmError, match="nothing to store: every triangle is uniform"):
+        omm.to_bary([b])
+    # with one block to store it is written (the uniform bake is a group of special indices)
+    some = omm.bake(np.arange(3).reshape(1, 3), uvs, np.ones((8, 8), np.float32), level=3, special_indices=False)
+    assert not bary.validate(omm.to_bary([b, some]))

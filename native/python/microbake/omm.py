@@ -26,6 +26,7 @@ __all__ = [
     "ADDRESS_MODES",
     "DESCRIPTOR_DTYPE",
     "MAX_LEVEL",
+    "NOTHING_TO_STORE",
     "USAGE_DTYPE",
     "Bake",
     "OmmError",
@@ -61,7 +62,11 @@ class State(enum.IntEnum):
 
 
 class OmmError(ValueError):
-    """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small)."""
+    """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small),
+    or an output it cannot make (a ``.bary`` when every triangle is uniform)."""
+
+
+NOTHING_TO_STORE = "nothing to store: every triangle is uniform (special indices only), a .bary needs at least one OMM"
 
 
 def block_bytes(block_format: int, level: int) -> int:
@@ -405,9 +410,15 @@ def to_bary(bakes: Sequence[Bake]) -> bytes:
     Triangle per OMM; block histograms per group; MeshTriangleMappings holds the index
     buffers (special indices included, R16_sint when every entry fits, else R32_sint) and
     MeshGroups / MeshHistogramEntries / MeshGroupHistograms the per-triangle usage.
+
+    Raises :class:`OmmError` (``NOTHING_TO_STORE``) when no bake has an OMM, i.e. every
+    triangle is a special index: a file without triangles is what NVIDIA's validator and
+    bary_tool reject, and the index buffers alone are the whole answer then.
     """
     if not bakes:
         raise OmmError("nothing to write: no baked primitive")
+    if all(b.omm_count == 0 for b in bakes):
+        raise OmmError(NOTHING_TO_STORE)
     values = bytearray()
     groups: list[tuple[Any, ...]] = []
     tris: list[tuple[int, int, int]] = []
@@ -438,8 +449,6 @@ def to_bary(bakes: Sequence[Bake]) -> bytes:
         mappings.append(b.indices)
         tri_first += len(d)
         mesh_first += len(b.indices)
-    if not values:
-        values += bytes(4)  # valueCount must not be 0: a file of special indices only
     mapping = np.concatenate(mappings) if mappings else np.zeros(0, np.int32)
     small = mapping.size == 0 or (int(mapping.max()) < 32768 and int(mapping.min()) >= -32768)
     mesh = {

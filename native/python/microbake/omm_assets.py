@@ -18,6 +18,7 @@ import dataclasses
 import json
 import math
 import os
+import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
@@ -101,11 +102,23 @@ class AssetBake:
             "warnings": self.warnings,
         }
 
+    @property
+    def has_omms(self) -> bool:
+        """Some primitive has an OMM (else every triangle is a special index: no .bary)."""
+        return any(p.bake.omm_count for p in self.primitives)
+
     def to_bary(self) -> bytes:
+        """The .bary; :class:`omm.OmmError` (``omm.NOTHING_TO_STORE``) when every triangle
+        is uniform."""
         return omm.to_bary([p.bake for p in self.primitives])
 
     def to_gltf(self) -> gltf.Document:
-        """The input document with the extension: one micromap per baked primitive."""
+        """The input document with the extension: one micromap per baked primitive that has
+        an OMM. A primitive whose triangles are all special indices has no micromap of its
+        own: its ``micromapIndices`` hold only special indices, so no record is ever read,
+        and its ``micromap`` (required by the extension) names the first micromap of the
+        document, or, when no primitive has an OMM, one shared placeholder micromap holding
+        a single level-0 block (a bufferView is never empty; no triangle refers to it)."""
         if self.document is None:
             raise omm.OmmError("glTF output needs a glTF input (this one is an OBJ): write a .bary instead")
         doc = gltf.Document(
@@ -116,23 +129,39 @@ class AssetBake:
         )
         root = doc.json.setdefault("extensions", {}).setdefault(EXTENSION, {})
         micromaps = root.setdefault("micromaps", [])
+        first = len(micromaps)  # the micromap of every primitive without an OMM
+        if self.primitives and not self.has_omms:  # every primitive uniform: a placeholder
+            fmt = self.primitives[0].bake.block_format
+            micromaps.append(
+                {
+                    "data": doc.add_data(bytes(4)),
+                    "triangles": doc.add_data(struct.pack("<IHH", 0, 0, fmt)),
+                    "usageCounts": [1],
+                    "usageLevels": [0],
+                    "usageFormats": [fmt],
+                    "name": "unused: every triangle of the primitives naming it is a special index",
+                }
+            )
         for p in self.primitives:
             b = p.bake
-            usage = b.array_usage()
-            entry: dict[str, Any] = {
-                "data": doc.add_data(b.array if b.array else bytes(4)),
-                "triangles": doc.add_data(b.descriptor_bytes()),
-                "usageCounts": [int(x) for x in usage["count"]],
-                "usageLevels": [int(x) for x in usage["subdivision_level"]],
-                "usageFormats": [int(x) for x in usage["format"]],
-                "name": f"{p.name} ({p.material})",
-            }
-            micromaps.append(entry)
+            index = first
+            if b.omm_count:
+                usage = b.array_usage()
+                entry: dict[str, Any] = {
+                    "data": doc.add_data(b.array),
+                    "triangles": doc.add_data(b.descriptor_bytes()),
+                    "usageCounts": [int(x) for x in usage["count"]],
+                    "usageLevels": [int(x) for x in usage["subdivision_level"]],
+                    "usageFormats": [int(x) for x in usage["format"]],
+                    "name": f"{p.name} ({p.material})",
+                }
+                micromaps.append(entry)
+                index = len(micromaps) - 1
             small = b.index_format == 16
             view = doc.add_data(b.index_buffer())
             acc = doc.add_accessor(view, 5122 if small else 5124, len(b.indices))
             prim = doc.json["meshes"][p.mesh]["primitives"][p.primitive]
-            prim.setdefault("extensions", {})[EXTENSION] = {"micromap": len(micromaps) - 1, "micromapIndices": acc}
+            prim.setdefault("extensions", {})[EXTENSION] = {"micromap": index, "micromapIndices": acc}
         doc.use_extension(EXTENSION)
         return doc
 

@@ -33,6 +33,10 @@
 #include "microbake/pages.h"
 #include "workers.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace microbake::omm {
 namespace {
 
@@ -42,6 +46,7 @@ int64_t floor_div(int64_t a, int64_t b) {
   return q;
 }
 int64_t mod(int64_t a, int64_t b) {
+  if (a >= 0 && a < b) return a;  // the usual case, without a division
   return a - floor_div(a, b) * b;
 }
 
@@ -114,6 +119,19 @@ struct Axis {
   }
 };
 
+// floor / ceil without a libm call (the baseline x86-64 target has no roundsd): exact for
+// every double; the conversion handles |x| < 2^52, beyond which x is already whole.
+inline double ffloor(double x) {
+  if (!(std::abs(x) < 4503599627370496.0)) return std::floor(x);  // whole, infinite or NaN
+  const double t = double(int64_t(x));
+  return t > x ? t - 1 : t;
+}
+inline double fceil(double x) {
+  if (!(std::abs(x) < 4503599627370496.0)) return std::ceil(x);
+  const double t = double(int64_t(x));
+  return t < x ? t + 1 : t;
+}
+
 // ---- exact signs (error-free transformations; IEEE doubles, round to nearest) ----------
 struct Sum2 {
   double s, e;  // s + e == a + b exactly
@@ -182,6 +200,53 @@ int bilinear_sign(const double q[4], double x, double y, double C) {
   prod(p, y);
   prod(pe, y);
   return sum_sign(t, n);
+}
+
+// Min and max of each 2 x 2 block of two rows: mn[x] = min(r0[2x], r0[2x+1], r1[2x],
+// r1[2x+1]) (mx likewise) for x < n. SSE2 (baseline x86-64) for bytes and floats.
+inline void pair_reduce(const uint8_t* r0, const uint8_t* r1, uint8_t* mn, uint8_t* mx, uint32_t n) {
+  uint32_t x = 0;
+#if defined(__SSE2__)
+  const __m128i low = _mm_set1_epi16(0x00FF);
+  for (; x + 16 <= n; x += 16) {
+    const __m128i a0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 2 * x));
+    const __m128i a1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 2 * x + 16));
+    const __m128i b0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r1 + 2 * x));
+    const __m128i b1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r1 + 2 * x + 16));
+    const __m128i lo0 = _mm_min_epu8(a0, b0), lo1 = _mm_min_epu8(a1, b1);
+    const __m128i hi0 = _mm_max_epu8(a0, b0), hi1 = _mm_max_epu8(a1, b1);
+    // each 16-bit lane: its two bytes reduced into the low byte, then packed
+    const __m128i m0 = _mm_and_si128(_mm_min_epu8(lo0, _mm_srli_epi16(lo0, 8)), low);
+    const __m128i m1 = _mm_and_si128(_mm_min_epu8(lo1, _mm_srli_epi16(lo1, 8)), low);
+    const __m128i M0 = _mm_and_si128(_mm_max_epu8(hi0, _mm_srli_epi16(hi0, 8)), low);
+    const __m128i M1 = _mm_and_si128(_mm_max_epu8(hi1, _mm_srli_epi16(hi1, 8)), low);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(mn + x), _mm_packus_epi16(m0, m1));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(mx + x), _mm_packus_epi16(M0, M1));
+  }
+#endif
+  for (; x < n; ++x) {
+    mn[x] = std::min(std::min(r0[2 * x], r0[2 * x + 1]), std::min(r1[2 * x], r1[2 * x + 1]));
+    mx[x] = std::max(std::max(r0[2 * x], r0[2 * x + 1]), std::max(r1[2 * x], r1[2 * x + 1]));
+  }
+}
+inline void pair_reduce(const float* r0, const float* r1, float* mn, float* mx, uint32_t n) {
+  uint32_t x = 0;
+#if defined(__SSE2__)
+  for (; x + 4 <= n; x += 4) {
+    const __m128 a0 = _mm_loadu_ps(r0 + 2 * x), a1 = _mm_loadu_ps(r0 + 2 * x + 4);
+    const __m128 b0 = _mm_loadu_ps(r1 + 2 * x), b1 = _mm_loadu_ps(r1 + 2 * x + 4);
+    const __m128 lo0 = _mm_min_ps(a0, b0), lo1 = _mm_min_ps(a1, b1);
+    const __m128 hi0 = _mm_max_ps(a0, b0), hi1 = _mm_max_ps(a1, b1);
+    _mm_storeu_ps(mn + x, _mm_min_ps(_mm_shuffle_ps(lo0, lo1, _MM_SHUFFLE(2, 0, 2, 0)),
+                                     _mm_shuffle_ps(lo0, lo1, _MM_SHUFFLE(3, 1, 3, 1))));
+    _mm_storeu_ps(mx + x, _mm_max_ps(_mm_shuffle_ps(hi0, hi1, _MM_SHUFFLE(2, 0, 2, 0)),
+                                     _mm_shuffle_ps(hi0, hi1, _MM_SHUFFLE(3, 1, 3, 1))));
+  }
+#endif
+  for (; x < n; ++x) {
+    mn[x] = std::min(std::min(r0[2 * x], r0[2 * x + 1]), std::min(r1[2 * x], r1[2 * x + 1]));
+    mx[x] = std::max(std::max(r0[2 * x], r0[2 * x + 1]), std::max(r1[2 * x], r1[2 * x + 1]));
+  }
 }
 
 // Runs `build` once per state flag (0 unbuilt, 1 building, 2 ready): the first thread to
@@ -289,9 +354,22 @@ class Pyramid {
       const uint32_t s = top - k;
       const uint32_t xa = tx << s, xb = std::min(l.w, (tx + 1) << s);
       const uint32_t ya = ty << s, yb = std::min(l.h, (ty + 1) << s);
+      // the pairs inside the level below: vectorised; its odd last column or row clamps
+      const uint32_t xfull = std::clamp(c.w / 2, xa, xb);
       for (uint32_t y = ya; y < yb; ++y) {
         const size_t r0 = size_t(2 * y) * c.w, r1 = size_t(std::min(2 * y + 1, c.h - 1)) * c.w;
-        for (uint32_t x = xa; x < xb; ++x) {
+        if (k == 1)  // from the texels: min and max of the same rows
+          pair_reduce(cmn + r0 + 2 * xa, cmn + r1 + 2 * xa, &l.mn[size_t(y) * l.w + xa], &l.mx[size_t(y) * l.w + xa],
+                      xfull - xa);
+        else
+          for (uint32_t x = xa; x < xfull; ++x) {
+            const uint32_t x0 = 2 * x, x1 = 2 * x + 1;
+            l.mn[size_t(y) * l.w + x] =
+                std::min(std::min(cmn[r0 + x0], cmn[r0 + x1]), std::min(cmn[r1 + x0], cmn[r1 + x1]));
+            l.mx[size_t(y) * l.w + x] =
+                std::max(std::max(cmx[r0 + x0], cmx[r0 + x1]), std::max(cmx[r1 + x0], cmx[r1 + x1]));
+          }
+        for (uint32_t x = xfull; x < xb; ++x) {
           const uint32_t x0 = 2 * x, x1 = std::min(2 * x + 1, c.w - 1);
           l.mn[size_t(y) * l.w + x] =
               std::min(std::min(cmn[r0 + x0], cmn[r0 + x1]), std::min(cmn[r1 + x0], cmn[r1 + x1]));
@@ -438,15 +516,81 @@ class Exact {
     return compare_ == Compare::Greater ? acc.lo <= C_ && acc.hi > C_ : acc.lo < C_ && acc.hi >= C_;
   }
 
+  // Which side of the cutoff (for `compare`) every texel that can influence the sampled
+  // alpha over the closed triangle is on: 1 above, 0 not above, 2 both. Bilinear: texel
+  // (i, j) has weight > 0 only in the open square (i - 1/2, i + 3/2) x (j - 1/2, j + 3/2);
+  // nearest: its cell [i, i+1] x [j, j+1]. The alpha is a convex combination of those
+  // texels, so one side for all of them is one side for the triangle (the converse does not
+  // hold: then exact range() decides). Walks the pyramid over the triangle's footprint:
+  // blocks on one side end at once, mixed blocks split, so the cost follows the texels'
+  // own contour near the triangle, not the footprint's area. Squares are tested closed and
+  // padded, a superset of the texels that matter.
+  int cover(P2 a, P2 b, P2 c) const {
+    const bool lin = filter_ == Filter::Linear;
+    const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
+    const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
+    const double pad = 1e-9 * (1.0 + std::max({std::abs(x0), std::abs(x1), std::abs(y0), std::abs(y1)}));
+    const double grow = lin ? 0.5 : 0.0;  // texel i influences [i - grow, i + 1 + grow]
+    // texels that can matter: i - grow <= x1 and i + 1 + grow >= x0
+    const int64_t i0 = int64_t(ffloor(x0 - 1 - grow - pad)), i1 = int64_t(fceil(x1 + grow + pad));
+    const int64_t j0 = int64_t(ffloor(y0 - 1 - grow - pad)), j1 = int64_t(fceil(y1 + grow + pad));
+    uint32_t k = 0;  // blocks of 2^k texels, at most 4 per axis to start with
+    while (((i1 >> k) - (i0 >> k) > 3 || (j1 >> k) - (j0 >> k) > 3) && k < 40) ++k;
+    const P2 v[3] = {a, b, c};
+    double n[3][2], lo_t[3], hi_t[3];  // edge normals and the triangle's extent along them
+    for (int e = 0; e < 3; ++e) {
+      const P2 p = v[e], q = v[(e + 1) % 3];
+      n[e][0] = -(q.y - p.y), n[e][1] = q.x - p.x;
+      lo_t[e] = INFINITY, hi_t[e] = -INFINITY;
+      for (const P2& w : v) {
+        const double d = n[e][0] * w.x + n[e][1] * w.y;
+        lo_t[e] = std::min(lo_t[e], d), hi_t[e] = std::max(hi_t[e], d);
+      }
+    }
+    auto touches = [&](double rx0, double rx1, double ry0, double ry1) {
+      rx0 -= pad, rx1 += pad, ry0 -= pad, ry1 += pad;
+      if (rx1 < x0 || rx0 > x1 || ry1 < y0 || ry0 > y1) return false;
+      for (int e = 0; e < 3; ++e) {
+        if (n[e][0] == 0 && n[e][1] == 0) continue;
+        const double dx0 = n[e][0] * rx0, dx1 = n[e][0] * rx1, dy0 = n[e][1] * ry0, dy1 = n[e][1] * ry1;
+        const double bmin = std::min(dx0, dx1) + std::min(dy0, dy1), bmax = std::max(dx0, dx1) + std::max(dy0, dy1);
+        const double slack = 1e-12 * (std::abs(bmin) + std::abs(bmax) + std::abs(lo_t[e]) + std::abs(hi_t[e]));
+        if (bmax + slack < lo_t[e] || hi_t[e] < bmin - slack) return false;
+      }
+      return true;
+    };
+    int seen = 0;  // bit 0: a texel above, bit 1: one not above
+    auto above = [&](double x) { return compare_ == Compare::Greater ? x > C_ : x >= C_; };
+    auto visit = [&](auto&& self, uint32_t kk, int64_t bx, int64_t by) -> void {
+      const int64_t s = int64_t(1) << kk;
+      const int64_t tx0 = std::max(bx * s, i0), tx1 = std::min(bx * s + s - 1, i1);
+      const int64_t ty0 = std::max(by * s, j0), ty1 = std::min(by * s + s - 1, j1);
+      if (tx0 > tx1 || ty0 > ty1) return;
+      if (!touches(double(tx0) - grow, double(tx1) + 1 + grow, double(ty0) - grow, double(ty1) + 1 + grow)) return;
+      double lo = INFINITY, hi = -INFINITY;
+      t_.range(tx0, tx1, ty0, ty1, lo, hi);
+      const bool alo = above(lo), ahi = above(hi);
+      if (alo == ahi || kk == 0) {
+        seen |= (ahi ? 1 : 0) | (alo ? 0 : 2);
+        return;
+      }
+      for (int64_t cy = 2 * by; cy <= 2 * by + 1 && seen != 3; ++cy)
+        for (int64_t cx = 2 * bx; cx <= 2 * bx + 1 && seen != 3; ++cx) self(self, kk - 1, cx, cy);
+    };
+    for (int64_t by = j0 >> k; by <= (j1 >> k) && seen != 3; ++by)
+      for (int64_t bx = i0 >> k; bx <= (i1 >> k) && seen != 3; ++bx) visit(visit, k, bx, by);
+    return seen == 1 ? 1 : seen == 2 ? 0 : 2;  // (seen 0: no texel at all - cannot happen)
+  }
+
   // The sign of (alpha - cutoff) at one point (nearest: the texel floor() picks): -1, 0, 1,
   // or 2 when it cannot be decided exactly.
   int side(P2 p, UV uv) const {
     if (filter_ == Filter::Nearest) {
-      const double v = t_.texel(int64_t(std::floor(p.x)), int64_t(std::floor(p.y)));
+      const double v = t_.texel(int64_t(ffloor(p.x)), int64_t(ffloor(p.y)));
       return v > C_ ? 1 : v < C_ ? -1 : 0;
     }
     const double x = p.x - 0.5, y = p.y - 0.5;
-    const double fx0 = std::floor(x), fy0 = std::floor(y);
+    const double fx0 = ffloor(x), fy0 = ffloor(y);
     double q[4];
     quad(int64_t(fx0), int64_t(fy0), q);
     const double fx = x - fx0, fy = y - fy0;
@@ -526,7 +670,7 @@ class Exact {
     // the crossing's other coordinate, if representable: from + t (to - from), t = (k - at) / d
     const double pa = c.axis == 0 ? p.x : p.y, qa = c.axis == 0 ? q.x : q.y;
     const double pb = c.axis == 0 ? p.y : p.x, qb = c.axis == 0 ? q.y : q.x;
-    const double k = std::floor(pa + c.t * (qa - pa)) + 0.5;  // within rounding of k + 1/2
+    const double k = ffloor(pa + c.t * (qa - pa)) + 0.5;  // within rounding of k + 1/2
     double num, d, db, prod, other;
     if (!exact_sub(k, pa, num) || !exact_sub(qa, pa, d) || d == 0) return 2;
     const double t = num / d;
@@ -559,7 +703,7 @@ class Exact {
     auto crossings = [&](double from, double d, int axis) {  // t where from + t d = k + 1/2
       if (d == 0) return;
       const double a = std::min(from, from + d), b = std::max(from, from + d);
-      for (double k = std::ceil(a - 0.5); k + 0.5 <= b; k += 1.0) {
+      for (double k = fceil(a - 0.5); k + 0.5 <= b; k += 1.0) {
         const double t = (k + 0.5 - from) / d;
         if (t > 0 && t < 1) ts[n++] = {t, axis};
       }
@@ -574,7 +718,7 @@ class Exact {
       const double t0 = ts[k].t, t1 = ts[k + 1].t;
       if (t1 <= t0) continue;
       const double tm = 0.5 * (t0 + t1);
-      const double ci = std::floor(p.x + tm * dx - 0.5), cj = std::floor(p.y + tm * dy - 0.5);
+      const double ci = ffloor(p.x + tm * dx - 0.5), cj = ffloor(p.y + tm * dy - 0.5);
       double tq[4];
       const int64_t ii = int64_t(ci), jj = int64_t(cj);
       quad(ii, jj, tq);
@@ -602,8 +746,8 @@ class Exact {
   // extremes only).
   void bbox_texels(double x0, double x1, double y0, double y1, Acc& acc) const {
     double l = INFINITY, h = -INFINITY;
-    t_.range(int64_t(std::floor(x0 - 0.5)), int64_t(std::floor(x1 - 0.5)) + 1, int64_t(std::floor(y0 - 0.5)),
-             int64_t(std::floor(y1 - 0.5)) + 1, l, h);
+    t_.range(int64_t(ffloor(x0 - 0.5)), int64_t(ffloor(x1 - 0.5)) + 1, int64_t(ffloor(y0 - 0.5)),
+             int64_t(ffloor(y1 - 0.5)) + 1, l, h);
     acc.take(l);
     acc.take(h);
   }
@@ -611,9 +755,8 @@ class Exact {
   // The triangle inside one cell of the centre grid: f = t00 + b x + c y + d x y there, with
   // its extremes at the corners or at an edge's stationary point.
   bool one_cell(P2 a, P2 b, P2 c, Acc& acc) const {
-    const double i = std::floor(a.x - 0.5), j = std::floor(a.y - 0.5);
-    if (std::floor(b.x - 0.5) != i || std::floor(c.x - 0.5) != i || std::floor(b.y - 0.5) != j ||
-        std::floor(c.y - 0.5) != j)
+    const double i = ffloor(a.x - 0.5), j = ffloor(a.y - 0.5);
+    if (ffloor(b.x - 0.5) != i || ffloor(c.x - 0.5) != i || ffloor(b.y - 0.5) != j || ffloor(c.y - 0.5) != j)
       return false;
     const int64_t ii = int64_t(i), jj = int64_t(j);
     double q[4];
@@ -643,13 +786,19 @@ class Exact {
 
   void bilinear(P2 a, P2 b, P2 c, Acc& acc) const {
     if (one_cell(a, b, c, acc)) return;
+    // the texel centres inside first: exact values, cheap, and where a mixed triangle
+    // usually shows both sides
     edge(a, b, 0, 1, acc);
     if (done(acc)) return;
     edge(b, c, 1, 2, acc);
     if (done(acc)) return;
     edge(c, a, 2, 0, acc);
     if (done(acc)) return;
-    // texel centres strictly inside (those on the boundary are on the edges)
+    centres(a, b, c, acc);
+  }
+
+  // The texel centres inside the closed triangle (a superset of the pyramid for huge ones).
+  void centres(P2 a, P2 b, P2 c, Acc& acc) const {
     const double area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
     if (area == 0) return;
     const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
@@ -659,7 +808,7 @@ class Exact {
       return;
     }
     const double s = area > 0 ? 1.0 : -1.0;
-    for (double cy = std::ceil(y0 - 0.5) + 0.5; cy <= y1; cy += 1.0) {
+    for (double cy = fceil(y0 - 0.5) + 0.5; cy <= y1; cy += 1.0) {
       // the row's x range inside the triangle, from the three edge half-planes
       double xl = x0, xr = x1;
       bool empty = false;
@@ -678,7 +827,7 @@ class Exact {
       clip(c, a);
       if (empty || xl > xr) continue;
       const int64_t jrow = int64_t(cy - 0.5);
-      for (double cx = std::ceil(xl - 0.5) + 0.5; cx <= xr; cx += 1.0) acc.take(t_.texel(int64_t(cx - 0.5), jrow));
+      for (double cx = fceil(xl - 0.5) + 0.5; cx <= xr; cx += 1.0) acc.take(t_.texel(int64_t(cx - 0.5), jrow));
       if (done(acc)) return;
     }
   }
@@ -708,14 +857,14 @@ class Exact {
   void nearest(P2 a, P2 b, P2 c, Acc& acc) const {
     const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
     const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
-    if (std::floor(x0) == std::floor(x1) && std::floor(y0) == std::floor(y1) && x0 != std::floor(x0) &&
-        y0 != std::floor(y0)) {  // inside one open cell
-      acc.take(t_.texel(int64_t(std::floor(x0)), int64_t(std::floor(y0))));
+    if (ffloor(x0) == ffloor(x1) && ffloor(y0) == ffloor(y1) && x0 != ffloor(x0) &&
+        y0 != ffloor(y0)) {  // inside one open cell
+      acc.take(t_.texel(int64_t(ffloor(x0)), int64_t(ffloor(y0))));
       return;
     }
     // cells touching the box; a coordinate on a cell edge touches both cells
-    const int64_t i0 = int64_t(std::ceil(x0) - 1), i1 = int64_t(std::floor(x1));
-    const int64_t j0 = int64_t(std::ceil(y0) - 1), j1 = int64_t(std::floor(y1));
+    const int64_t i0 = int64_t(fceil(x0) - 1), i1 = int64_t(ffloor(x1));
+    const int64_t j0 = int64_t(fceil(y0) - 1), j1 = int64_t(ffloor(y1));
     if ((i1 - i0 + 1) * (j1 - j0 + 1) > 4000000) {
       double l = INFINITY, h = -INFINITY;
       t_.range(i0, i1, j0, j1, l, h);
@@ -812,12 +961,22 @@ class TriangleBaker {
     extent = std::max({extent, x1 - x0, y1 - y0});
     double l = INFINITY, h = -INFINITY;
     if (opt_.filter == Filter::Linear)
-      t.range(int64_t(std::floor(x0 - 0.5)), int64_t(std::floor(x1 - 0.5)) + 1, int64_t(std::floor(y0 - 0.5)),
-              int64_t(std::floor(y1 - 0.5)) + 1, l, h);
+      t.range(int64_t(ffloor(x0 - 0.5)), int64_t(ffloor(x1 - 0.5)) + 1, int64_t(ffloor(y0 - 0.5)),
+              int64_t(ffloor(y1 - 0.5)) + 1, l, h);
     else
-      t.range(int64_t(std::ceil(x0) - 1), int64_t(std::floor(x1)), int64_t(std::ceil(y0) - 1), int64_t(std::floor(y1)),
-              l, h);
+      t.range(int64_t(fceil(x0) - 1), int64_t(ffloor(x1)), int64_t(fceil(y0) - 1), int64_t(ffloor(y1)), l, h);
     return classify(l, h, t.cutoff());
+  }
+
+  // The state the influencing texels prove (Exact::cover), over every texture.
+  int cover(UV a, UV b, UV c) const {
+    int s = -1;
+    for (size_t m = 0; m < tex_.size(); ++m) {
+      const int above = exact_[m].cover(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]));
+      s = combine(s, above == 2 ? 2 : (above == 1) == opt_.opaque_above ? 1 : 0);
+      if (s == 2) return 2;
+    }
+    return s;
   }
 
   int exact(UV a, UV b, UV c) {
@@ -851,6 +1010,10 @@ class TriangleBaker {
       double extent = 0;
       int s = -1;
       for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
+      // wide footprints: the pyramid walk over the texels that matter, cheaper than the
+      // exact test there (small ones go straight to it: near a contour their texels
+      // usually straddle the cutoff even where the surface does not)
+      if (s == 2 && extent > kExactExtent) s = cover(a.uv, b.uv, c.uv);
       if (s == 2 && (depth == level_ || extent <= kExactExtent)) s = exact(a.uv, b.uv, c.uv);
       if (s != 2) return fill(index * leaves, leaves, uint32_t(s));
       if (depth == level_) return fill(index, 1, unknown(a, b, c));

@@ -2,10 +2,13 @@
 
     .venv/bin/python bench/omm/bench.py [--repeat 3] [--json out.json] [--quick]
 
-Cases: the shared synth10k vector at levels 4, 6, 8 (2- and 4-state); one large triangle
-(UV (0,0), (1,0), (0,1)) over the GlassVaseFlowers leaf texture at levels 8..12; the
-GlassVaseFlowers leaves at 4-state L6 and L8; the GlassVaseFlowers asset with --auto (glTF
-and PNG loading included). Timings are best of --repeat, whole `omm.bake` calls.
+Cases: the 2-triangle AlphaBlendModeTest vector and synth200 (a 200-triangle jittered grid
+over the synth10k texture, 1024^2) at levels 4, 6, 8 - small calls, where a fixed cost per
+call shows; the shared synth10k vector at levels 4, 6, 8 (2- and 4-state); one large
+triangle (UV (0,0), (1,0), (0,1)) over the GlassVaseFlowers leaf texture at levels 8..12;
+the GlassVaseFlowers leaves at 4-state L4, L6 and L8; the GlassVaseFlowers asset with
+--auto (glTF and PNG loading included). Timings are best of --repeat, whole `omm.bake`
+calls.
 
 Baseline measured in the same run: the exact per-micro-triangle test with no hierarchy
 (`omm.alpha_ranges` over every micro-triangle, one thread: the cost of exactness without
@@ -64,6 +67,23 @@ def bake_row(name: str, uvs, tri, alpha, level: int, fmt: int, repeat: int, base
     return row
 
 
+def synth200() -> tuple[np.ndarray, np.ndarray]:
+    """(uvs, triangles): a 10 x 10 quad grid over the UV square, inner vertices jittered by up
+    to 0.3 of a cell (fixed seed), two triangles per quad."""
+    n = 10
+    rng = np.random.default_rng(200)
+    g = np.stack(np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="xy"), axis=-1).astype(np.float64)
+    inner = (g > 0) & (g < n)
+    g = g + np.where(inner, rng.uniform(-0.3, 0.3, g.shape), 0.0)
+    uvs = (g / n).reshape(-1, 2).astype(np.float32)
+    tri = []
+    for j in range(n):
+        for i in range(n):
+            a, b, c, d = j * (n + 1) + i, j * (n + 1) + i + 1, (j + 1) * (n + 1) + i + 1, (j + 1) * (n + 1) + i
+            tri += [(a, b, c), (a, c, d)]
+    return uvs, np.array(tri, np.uint32)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -72,6 +92,13 @@ def main() -> None:
     args = ap.parse_args()
     rows: list[dict[str, Any]] = []
     synth = load_case("synth10k")
+    two = load_case("AlphaBlendModeTest")
+    s200_uvs, s200_tri = synth200()
+    for level in (4, 6, 8):
+        rows.append(
+            bake_row("2 triangles (AlphaBlendModeTest)", two.uvs, two.indices, two.alpha, level, 4, args.repeat, False)
+        )
+        rows.append(bake_row("synth200", s200_uvs, s200_tri, synth.alpha, level, 4, args.repeat, False))
     for level in (4, 6) if args.quick else (4, 6, 8):
         for fmt in (2, 4):
             rows.append(
@@ -87,7 +114,7 @@ def main() -> None:
                 )
             )
     gvf = load_case("GlassVaseFlowers")
-    for level in (6, 8):
+    for level in (4, 6, 8):
         rows.append(
             bake_row(
                 "GlassVaseFlowers leaves", gvf.uvs, gvf.indices, gvf.alpha, level, 4, args.repeat, baseline=level == 6

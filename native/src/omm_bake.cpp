@@ -442,6 +442,8 @@ class Texture {
 
   // Min/max of a superset of the texels that integer coordinates [x0, x1] x [y0, y1] reach.
   void range(int64_t x0, int64_t x1, int64_t y0, int64_t y1, double& lo, double& hi) const {
+    if (x0 >= 0 && y0 >= 0 && x1 < int64_t(img_.width) && y1 < int64_t(img_.height))  // no addressing
+      return block_range(x0, x1, y0, y1, lo, hi);
     const Axis::Span sx = ax_.span(x0, x1), sy = ay_.span(y0, y1);
     if (sx.border || sy.border) lo = std::min(lo, border_), hi = std::max(hi, border_);
     for (int a = 0; a < sx.count; ++a)
@@ -693,27 +695,43 @@ class Exact {
     Cut on_stack[kOnStack];
     std::unique_ptr<Cut[]> on_heap;
     Cut* ts = on_stack;
-    if (lines + 2 > kOnStack) {
+    if (lines + 2 > kOnStack) {  // (the same bound sizes the merge buffer)
       on_heap.reset(new Cut[size_t(lines) + 2]);
       ts = on_heap.get();
     }
+    // the crossings of each axis in increasing t, then the two runs merged
     int n = 0;
     ts[n++] = {0.0, 2};
-    ts[n++] = {1.0, 3};
     auto crossings = [&](double from, double d, int axis) {  // t where from + t d = k + 1/2
       if (d == 0) return;
       const double a = std::min(from, from + d), b = std::max(from, from + d);
+      const int start = n;
       for (double k = fceil(a - 0.5); k + 0.5 <= b; k += 1.0) {
         const double t = (k + 0.5 - from) / d;
         if (t > 0 && t < 1) ts[n++] = {t, axis};
       }
+      if (d < 0) std::reverse(ts + start, ts + n);  // k ascending is t descending
     };
     crossings(p.x, dx, 0);
+    const int mid = n;
     crossings(p.y, dy, 1);
-    std::sort(ts, ts + n);
+    if (mid > 1 && n > mid) {
+      Cut merged_on_stack[kOnStack];
+      std::unique_ptr<Cut[]> merged_on_heap;
+      Cut* merged = merged_on_stack;
+      if (n > kOnStack) {
+        merged_on_heap.reset(new Cut[size_t(n)]);
+        merged = merged_on_heap.get();
+      }
+      std::merge(ts + 1, ts + mid, ts + mid, ts + n, merged + 1);
+      std::copy(merged + 1, merged + n, ts + 1);
+    }
+    ts[n++] = {1.0, 3};
     // Each piece lies in one cell (the one holding its midpoint), where f = q0 + b x + c y +
     // d x y in cell coordinates: quadratic along the piece, evaluated at its ends and at its
-    // stationary point.
+    // stationary point. A piece starts where the one before ended (f is continuous across
+    // cells): only the first start is evaluated.
+    bool first = true;
     for (int k = 0; k + 1 < n; ++k) {
       const double t0 = ts[k].t, t1 = ts[k + 1].t;
       if (t1 <= t0) continue;
@@ -729,7 +747,8 @@ class Exact {
         return tq[0] + kb * x + kc * y + kd * x * y;
       };
       const double bnd = band(tq, mag);
-      cand(at(t0), bnd, acc, [&] { return cut_sign(ts[k], p, q, ip, iq, tq, ii, jj); });
+      if (first) cand(at(t0), bnd, acc, [&] { return cut_sign(ts[k], p, q, ip, iq, tq, ii, jj); });
+      first = false;
       cand(at(t1), bnd, acc, [&] { return cut_sign(ts[k + 1], p, q, ip, iq, tq, ii, jj); });
       const double gamma = kd * dx * dy, beta = kb * dx + kc * dy + kd * (ox * dy + oy * dx);  // in t
       if (gamma != 0) {

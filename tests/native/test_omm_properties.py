@@ -329,7 +329,7 @@ def exact_oracle(tri, alpha, filt, mu, mv):
 
 
 # UVs on quarter-texel positions of a 4-texel-wide image, bytes that make ties likely
-quarter = st.integers(-4, 20).map(lambda k: k / 16)
+quarter = st.integers(-8, 36).map(lambda k: k / 16)  # footprints up to 11 texels: the pyramid walk too
 tie_bytes = st.sampled_from([0, 25, 31, 64, 127, 128, 191, 224, 230, 255])  # pairs summing to 255
 
 

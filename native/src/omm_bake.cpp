@@ -202,41 +202,47 @@ int bilinear_sign(const double q[4], double x, double y, double C) {
   return sum_sign(t, n);
 }
 
-// Min and max of each 2 x 2 block of two rows: mn[x] = min(r0[2x], r0[2x+1], r1[2x],
-// r1[2x+1]) (mx likewise) for x < n. SSE2 (baseline x86-64) for bytes and floats.
-inline void pair_reduce(const uint8_t* r0, const uint8_t* r1, uint8_t* mn, uint8_t* mx, uint32_t n) {
+// Min and max of each 2 x 2 block of two rows of the level below: mn[x] = min(n0[2x],
+// n0[2x+1], n1[2x], n1[2x+1]) over its minima rows n0, n1, mx[x] likewise over its maxima
+// rows m0, m1, for x < n. SSE2 (baseline x86-64) for bytes and floats.
+inline void pair_reduce(const uint8_t* n0, const uint8_t* n1, const uint8_t* m0, const uint8_t* m1, uint8_t* mn,
+                        uint8_t* mx, uint32_t n) {
   uint32_t x = 0;
 #if defined(__SSE2__)
   const __m128i low = _mm_set1_epi16(0x00FF);
+  auto load = [](const uint8_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); };
+  // each 16-bit lane: its two bytes reduced into the low byte (then packed)
+  auto pmin = [&](__m128i v) { return _mm_and_si128(_mm_min_epu8(v, _mm_srli_epi16(v, 8)), low); };
+  auto pmax = [&](__m128i v) { return _mm_and_si128(_mm_max_epu8(v, _mm_srli_epi16(v, 8)), low); };
   for (; x + 16 <= n; x += 16) {
-    const __m128i a0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 2 * x));
-    const __m128i a1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 2 * x + 16));
-    const __m128i b0 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r1 + 2 * x));
-    const __m128i b1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r1 + 2 * x + 16));
-    const __m128i lo0 = _mm_min_epu8(a0, b0), lo1 = _mm_min_epu8(a1, b1);
-    const __m128i hi0 = _mm_max_epu8(a0, b0), hi1 = _mm_max_epu8(a1, b1);
-    // each 16-bit lane: its two bytes reduced into the low byte, then packed
-    const __m128i m0 = _mm_and_si128(_mm_min_epu8(lo0, _mm_srli_epi16(lo0, 8)), low);
-    const __m128i m1 = _mm_and_si128(_mm_min_epu8(lo1, _mm_srli_epi16(lo1, 8)), low);
-    const __m128i M0 = _mm_and_si128(_mm_max_epu8(hi0, _mm_srli_epi16(hi0, 8)), low);
-    const __m128i M1 = _mm_and_si128(_mm_max_epu8(hi1, _mm_srli_epi16(hi1, 8)), low);
-    _mm_storeu_si128(reinterpret_cast<__m128i*>(mn + x), _mm_packus_epi16(m0, m1));
-    _mm_storeu_si128(reinterpret_cast<__m128i*>(mx + x), _mm_packus_epi16(M0, M1));
+    const __m128i lo0 = _mm_min_epu8(load(n0 + 2 * x), load(n1 + 2 * x));
+    const __m128i lo1 = _mm_min_epu8(load(n0 + 2 * x + 16), load(n1 + 2 * x + 16));
+    const __m128i hi0 = _mm_max_epu8(load(m0 + 2 * x), load(m1 + 2 * x));
+    const __m128i hi1 = _mm_max_epu8(load(m0 + 2 * x + 16), load(m1 + 2 * x + 16));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(mn + x), _mm_packus_epi16(pmin(lo0), pmin(lo1)));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(mx + x), _mm_packus_epi16(pmax(hi0), pmax(hi1)));
+  }
+  for (; x + 8 <= n; x += 8) {
+    const __m128i lo = _mm_min_epu8(load(n0 + 2 * x), load(n1 + 2 * x));
+    const __m128i hi = _mm_max_epu8(load(m0 + 2 * x), load(m1 + 2 * x));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(mn + x), _mm_packus_epi16(pmin(lo), pmin(lo)));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(mx + x), _mm_packus_epi16(pmax(hi), pmax(hi)));
   }
 #endif
   for (; x < n; ++x) {
-    mn[x] = std::min(std::min(r0[2 * x], r0[2 * x + 1]), std::min(r1[2 * x], r1[2 * x + 1]));
-    mx[x] = std::max(std::max(r0[2 * x], r0[2 * x + 1]), std::max(r1[2 * x], r1[2 * x + 1]));
+    mn[x] = std::min(std::min(n0[2 * x], n0[2 * x + 1]), std::min(n1[2 * x], n1[2 * x + 1]));
+    mx[x] = std::max(std::max(m0[2 * x], m0[2 * x + 1]), std::max(m1[2 * x], m1[2 * x + 1]));
   }
 }
-inline void pair_reduce(const float* r0, const float* r1, float* mn, float* mx, uint32_t n) {
+inline void pair_reduce(const float* n0, const float* n1, const float* m0, const float* m1, float* mn, float* mx,
+                        uint32_t n) {
   uint32_t x = 0;
 #if defined(__SSE2__)
   for (; x + 4 <= n; x += 4) {
-    const __m128 a0 = _mm_loadu_ps(r0 + 2 * x), a1 = _mm_loadu_ps(r0 + 2 * x + 4);
-    const __m128 b0 = _mm_loadu_ps(r1 + 2 * x), b1 = _mm_loadu_ps(r1 + 2 * x + 4);
-    const __m128 lo0 = _mm_min_ps(a0, b0), lo1 = _mm_min_ps(a1, b1);
-    const __m128 hi0 = _mm_max_ps(a0, b0), hi1 = _mm_max_ps(a1, b1);
+    const __m128 lo0 = _mm_min_ps(_mm_loadu_ps(n0 + 2 * x), _mm_loadu_ps(n1 + 2 * x));
+    const __m128 lo1 = _mm_min_ps(_mm_loadu_ps(n0 + 2 * x + 4), _mm_loadu_ps(n1 + 2 * x + 4));
+    const __m128 hi0 = _mm_max_ps(_mm_loadu_ps(m0 + 2 * x), _mm_loadu_ps(m1 + 2 * x));
+    const __m128 hi1 = _mm_max_ps(_mm_loadu_ps(m0 + 2 * x + 4), _mm_loadu_ps(m1 + 2 * x + 4));
     _mm_storeu_ps(mn + x, _mm_min_ps(_mm_shuffle_ps(lo0, lo1, _MM_SHUFFLE(2, 0, 2, 0)),
                                      _mm_shuffle_ps(lo0, lo1, _MM_SHUFFLE(3, 1, 3, 1))));
     _mm_storeu_ps(mx + x, _mm_max_ps(_mm_shuffle_ps(hi0, hi1, _MM_SHUFFLE(2, 0, 2, 0)),
@@ -244,8 +250,8 @@ inline void pair_reduce(const float* r0, const float* r1, float* mn, float* mx, 
   }
 #endif
   for (; x < n; ++x) {
-    mn[x] = std::min(std::min(r0[2 * x], r0[2 * x + 1]), std::min(r1[2 * x], r1[2 * x + 1]));
-    mx[x] = std::max(std::max(r0[2 * x], r0[2 * x + 1]), std::max(r1[2 * x], r1[2 * x + 1]));
+    mn[x] = std::min(std::min(n0[2 * x], n0[2 * x + 1]), std::min(n1[2 * x], n1[2 * x + 1]));
+    mx[x] = std::max(std::max(m0[2 * x], m0[2 * x + 1]), std::max(m1[2 * x], m1[2 * x + 1]));
   }
 }
 
@@ -358,17 +364,9 @@ class Pyramid {
       const uint32_t xfull = std::clamp(c.w / 2, xa, xb);
       for (uint32_t y = ya; y < yb; ++y) {
         const size_t r0 = size_t(2 * y) * c.w, r1 = size_t(std::min(2 * y + 1, c.h - 1)) * c.w;
-        if (k == 1)  // from the texels: min and max of the same rows
-          pair_reduce(cmn + r0 + 2 * xa, cmn + r1 + 2 * xa, &l.mn[size_t(y) * l.w + xa], &l.mx[size_t(y) * l.w + xa],
-                      xfull - xa);
-        else
-          for (uint32_t x = xa; x < xfull; ++x) {
-            const uint32_t x0 = 2 * x, x1 = 2 * x + 1;
-            l.mn[size_t(y) * l.w + x] =
-                std::min(std::min(cmn[r0 + x0], cmn[r0 + x1]), std::min(cmn[r1 + x0], cmn[r1 + x1]));
-            l.mx[size_t(y) * l.w + x] =
-                std::max(std::max(cmx[r0 + x0], cmx[r0 + x1]), std::max(cmx[r1 + x0], cmx[r1 + x1]));
-          }
+        if (xfull > xa)
+          pair_reduce(cmn + r0 + 2 * xa, cmn + r1 + 2 * xa, cmx + r0 + 2 * xa, cmx + r1 + 2 * xa,
+                      &l.mn[size_t(y) * l.w + xa], &l.mx[size_t(y) * l.w + xa], xfull - xa);
         for (uint32_t x = xfull; x < xb; ++x) {
           const uint32_t x0 = 2 * x, x1 = std::min(2 * x + 1, c.w - 1);
           l.mn[size_t(y) * l.w + x] =

@@ -291,7 +291,10 @@ def bake(
     v = 0 at the image's first row; ``alpha``: ``(H, W)`` float or uint8 (byte / 255), or a
     list of mips that a known state must hold in; ``level``: one level for all triangles or
     one per triangle (see :func:`auto_levels`). ``compare``: opaque when alpha > cutoff
-    ("gt", NVIDIA's default) or >= ("ge", glTF MASK). ``max_array_bytes`` lowers the highest
+    ("gt", NVIDIA's default) or >= ("ge", glTF MASK), decided exactly (uint8 alpha in byte
+    units against 255 * cutoff): a point at the cutoff is transparent under "gt", opaque
+    under "ge", and a micro-triangle that touches it and is on the other side elsewhere is
+    unknown. ``max_array_bytes`` lowers the highest
     levels one step at a time until the array data fits (never making a state wrong).
     """
     idx = np.ascontiguousarray(indices, dtype=np.int64).reshape(-1)
@@ -382,7 +385,11 @@ def alpha_ranges(
     address: AddressName | tuple[AddressName, AddressName] = "wrap",
     border_alpha: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``."""
+    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``.
+
+    A uint8 image is evaluated in byte units and divided by 255 at the end (correctly
+    rounded), so a bilinear value that is exactly k / 255 - a tie with a cutoff of that
+    value, such as a 4-tap sum of 510 against 0.5 - comes back as exactly that number."""
     uv = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1)
     if uv.size % 6:
         raise OmmError("triangles are (N, 3, 2) texture coordinates")

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import json
+import stat
+import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from microbake import bary, gltf
 
+from ..dmm_fixtures import displacement_bary
 from ..native.gltf_check import check, check_glb_container
-from .test_cli import run
+from .test_cli import EXE, run
 
 ASSETS = Path(__file__).resolve().parents[3] / "shared" / "assets" / "omm"
 GVF = ASSETS / "GlassVaseFlowers" / "glTF" / "GlassVaseFlowers.gltf"
@@ -82,7 +86,12 @@ def test_errors_are_one_line_with_exit_codes(tmp_path: Path) -> None:
         (("omm", "bake", str(tmp_path / "nouv.obj"), "--texture", str(LEAF_PNG)), 1, "no texture coordinates"),
         (("omm", "bake", str(tmp_path / "m.obj"), "--texture", str(tmp_path / "bad.png")), 2, "cannot read texture"),
         (("omm", "bake", str(GVF), "--level", "13"), 2, "0..12"),
-        (("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "--format", "4", "-o", str(keep)), 0, ""),
+        # the budget fits only at level 0, where every triangle is a special index: no .bary
+        (
+            ("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "--format", "4", "-o", str(keep)),
+            1,
+            "nothing to store: every triangle is uniform",
+        ),
         (("omm", "bake", str(tmp_path / "missing.glb")), 2, "no such file"),
         (("omm", "bake", str(GVF), "-o", str(tmp_path / "x.png")), 2, ".gltf, .glb or .bary"),
         (("omm", "bake", str(GVF), "--address", "tile"), 2, "--address"),
@@ -93,15 +102,15 @@ def test_errors_are_one_line_with_exit_codes(tmp_path: Path) -> None:
         if code:
             errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
             assert len(errors) == 1 and message in errors[0], r.stderr
-    assert keep.read_bytes() != b"old"  # the budget case fitted at a lower level and wrote
+    assert keep.read_bytes() == b"old"  # the refused .bary left the existing file alone
 
 
 def test_budget_too_small_keeps_the_existing_output(tmp_path: Path) -> None:
     keep = tmp_path / "keep.bary"
     keep.write_bytes(b"old")
     r = run("omm", "bake", str(GVF), "--level", "6", "--max-array-bytes", "1", "-o", str(keep))
-    assert r.returncode == 0  # level 0 is all special indices: 0 bytes fit
-    keep.write_bytes(b"old")
+    assert r.returncode == 1  # level 0 is all special indices: 0 bytes fit, nothing to store
+    assert "nothing to store" in r.stderr and keep.read_bytes() == b"old"
     (tmp_path / "m.obj").write_text("vt 0.1 0.1\nvt 0.9 0.1\nvt 0.1 0.9\nf 1/1 1/2 1/3\n")
     rng = np.random.default_rng(0)
     noise = np.dstack([np.zeros((64, 64, 3), np.uint8), (rng.random((64, 64)) * 255).astype(np.uint8)])
@@ -124,3 +133,48 @@ def test_budget_too_small_keeps_the_existing_output(tmp_path: Path) -> None:
     )
     assert r.returncode == 1 and "array budget too small" in r.stderr
     assert keep.read_bytes() == b"old"
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_outputs_get_the_mode_open_would_give(tmp_path: Path, umask: int) -> None:
+    """Every file the CLI writes is 0o666 less the umask (a temporary file's 0o600 had
+    survived the rename into place)."""
+
+    def run_masked(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=60, umask=umask)
+
+    r = run_masked(
+        "omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "a.glb"),
+        "--stats-json", str(tmp_path / "a.json"), "--preview", str(tmp_path / "a.png"),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert run_masked("omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "b.gltf")).returncode == 0
+    assert run_masked("omm", "bake", str(GVF), "--level", "2", "-o", str(tmp_path / "c.bary")).returncode == 0
+    src = tmp_path / "src" / "in.bary"
+    src.parent.mkdir()
+    src.write_bytes(displacement_bary(w=2, h=2, level=3)[0])
+    r = run_masked("dmm", "compress", str(src), "-o", str(tmp_path / "d.bary"))
+    assert r.returncode == 0, r.stderr
+    names = ["a.glb", "a.json", "a.png", "b.gltf", "b.bin", "c.bary", "d.bary"]
+    modes = {n: stat.S_IMODE((tmp_path / n).stat().st_mode) for n in names}
+    assert modes == dict.fromkeys(names, 0o666 & ~umask)
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+ABM = ASSETS / "AlphaBlendModeTest" / "glTF" / "AlphaBlendModeTest.gltf"
+
+
+@pytest.mark.parametrize("args", [["--level", "0"], ["--level", "4", "--max-array-bytes", "0"]])
+def test_bary_with_nothing_to_store_is_refused(tmp_path: Path, args: list[str]) -> None:
+    out = tmp_path / "x.bary"
+    r = run("omm", "bake", str(ABM), *args, "-o", str(out))
+    assert r.returncode == 1
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+    assert errors == [r.stderr.splitlines()[-1]]  # one line, the last
+    assert errors[0].startswith(f"error: {out}: nothing to store: every triangle is uniform")
+    assert list(tmp_path.iterdir()) == []  # no file, no temporary file
+    # the glTF output carries the special indices
+    r = run("omm", "bake", str(ABM), *args, "-o", str(tmp_path / "x.glb"))
+    assert r.returncode == 0, r.stderr
+    decoded = check(gltf.load(tmp_path / "x.glb"))
+    assert decoded and all(kind == "special" for p in decoded for kind, _ in p["states"])

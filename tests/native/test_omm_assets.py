@@ -207,6 +207,25 @@ def test_obj_with_texture_flips_v(tmp_path):
         omm_assets.bake_asset(tmp_path / "nouv.obj", texture=tmp_path / "x.png")
 
 
+def _tie_png(tmp_path: Path) -> Path:
+    """The 4 x 4 alpha of the exact-tie case (tests/native/test_omm_properties.py) as an RGBA PNG."""
+    alpha = np.array([[255, 231, 25, 0], [255, 231, 25, 0], [255, 224, 30, 0], [255, 224, 30, 0]], np.uint8)
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[..., 3] = alpha
+    images.save_png(tmp_path / "tie.png", rgba)
+    return tmp_path / "tie.png"
+
+
+def test_8_bit_textures_compare_exactly_at_ties(tmp_path):
+    # UVs (0.5, 0.5), (0.25, 0.5), (0.25, 0.75): the alpha is 0.5 exactly at the first corner
+    png = _tie_png(tmp_path)
+    assert np.array_equal(images.load_alpha(png).alpha_u8[:, 1], [231, 231, 224, 224])
+    (tmp_path / "t.obj").write_text("vt 0.5 0.5\nvt 0.25 0.5\nvt 0.25 0.25\nv 0 0 0\nf 1/1 1/2 1/3\n")
+    for compare, want in (("gt", -4), ("ge", -2)):
+        asset = omm_assets.bake_asset(tmp_path / "t.obj", texture=png, level=0, compare=compare, address="clamp")
+        assert asset.primitives[0].bake.indices.tolist() == [want], compare
+
+
 def test_unreadable_texture(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"not a png")
     (tmp_path / "m.obj").write_text("vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 1/2 1/3\n")
@@ -247,3 +266,40 @@ def test_textures_load_through_openimageio(tmp_path, suffix):
         assert np.allclose(got.alpha, want, atol=1e-3)  # half floats
     else:
         assert np.array_equal(got.alpha, want)
+
+
+ABM = ASSETS / "AlphaBlendModeTest" / "glTF" / "AlphaBlendModeTest.gltf"
+
+
+def test_every_triangle_uniform_gives_no_bary_and_a_valid_glb(tmp_path):
+    asset = omm_assets.bake_asset(ABM, level=0)  # level 0: every block is a special index
+    assert len(asset.primitives) == 3 and not asset.has_omms
+    with pytest.raises(omm.OmmError, match="nothing to store: every triangle is uniform"):
+        asset.to_bary()
+    with pytest.raises(omm.OmmError, match="nothing to store: every triangle is uniform"):
+        asset.write(tmp_path / "x.bary")
+    assert list(tmp_path.iterdir()) == []  # nothing written, no temporary file
+    asset.write(tmp_path / "x.glb")
+    doc = gltf.load(tmp_path / "x.glb")
+    decoded = check(doc)
+    assert [s for p in decoded for s in p["states"]] == [("special", 3)] * 6  # UO, every triangle
+    (placeholder,) = doc.json["extensions"][omm_assets.EXTENSION]["micromaps"]  # one, shared
+    assert placeholder["usageCounts"] == [1] and placeholder["usageLevels"] == [0]
+
+
+def test_a_uniform_primitive_names_another_primitives_micromap(tmp_path):
+    asset = omm_assets.bake_asset(GVF, level=2, include_blend=True)
+    flowers, glass = asset.primitives
+    assert flowers.bake.omm_count > 0 and glass.bake.omm_count == 0 and np.all(glass.bake.indices == -1)
+    asset.write(tmp_path / "x.glb")
+    doc = gltf.load(tmp_path / "x.glb")
+    decoded = check(doc)
+    assert len(doc.json["extensions"][omm_assets.EXTENSION]["micromaps"]) == 1
+    ext = [
+        doc.json["meshes"][p.mesh]["primitives"][p.primitive]["extensions"][omm_assets.EXTENSION]
+        for p in (flowers, glass)
+    ]
+    assert ext[0]["micromap"] == ext[1]["micromap"] == 0
+    assert decoded[1]["states"] == [("special", 0)] * len(glass.bake.indices)
+    data = asset.to_bary()  # the flowers have OMMs: the .bary is written, and valid
+    assert not bary.validate(data)

@@ -26,6 +26,7 @@ __all__ = [
     "ADDRESS_MODES",
     "DESCRIPTOR_DTYPE",
     "MAX_LEVEL",
+    "NOTHING_TO_STORE",
     "USAGE_DTYPE",
     "Bake",
     "OmmError",
@@ -61,7 +62,11 @@ class State(enum.IntEnum):
 
 
 class OmmError(ValueError):
-    """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small)."""
+    """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small),
+    or an output it cannot make (a ``.bary`` when every triangle is uniform)."""
+
+
+NOTHING_TO_STORE = "nothing to store: every triangle is uniform (special indices only), a .bary needs at least one OMM"
 
 
 def block_bytes(block_format: int, level: int) -> int:
@@ -286,7 +291,10 @@ def bake(
     v = 0 at the image's first row; ``alpha``: ``(H, W)`` float or uint8 (byte / 255), or a
     list of mips that a known state must hold in; ``level``: one level for all triangles or
     one per triangle (see :func:`auto_levels`). ``compare``: opaque when alpha > cutoff
-    ("gt", NVIDIA's default) or >= ("ge", glTF MASK). ``max_array_bytes`` lowers the highest
+    ("gt", NVIDIA's default) or >= ("ge", glTF MASK), decided exactly (uint8 alpha in byte
+    units against 255 * cutoff): a point at the cutoff is transparent under "gt", opaque
+    under "ge", and a micro-triangle that touches it and is on the other side elsewhere is
+    unknown. ``max_array_bytes`` lowers the highest
     levels one step at a time until the array data fits (never making a state wrong).
     """
     idx = np.ascontiguousarray(indices, dtype=np.int64).reshape(-1)
@@ -377,7 +385,11 @@ def alpha_ranges(
     address: AddressName | tuple[AddressName, AddressName] = "wrap",
     border_alpha: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``."""
+    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``.
+
+    A uint8 image is evaluated in byte units and divided by 255 at the end (correctly
+    rounded), so a bilinear value that is exactly k / 255 - a tie with a cutoff of that
+    value, such as a 4-tap sum of 510 against 0.5 - comes back as exactly that number."""
     uv = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1)
     if uv.size % 6:
         raise OmmError("triangles are (N, 3, 2) texture coordinates")
@@ -405,9 +417,15 @@ def to_bary(bakes: Sequence[Bake]) -> bytes:
     Triangle per OMM; block histograms per group; MeshTriangleMappings holds the index
     buffers (special indices included, R16_sint when every entry fits, else R32_sint) and
     MeshGroups / MeshHistogramEntries / MeshGroupHistograms the per-triangle usage.
+
+    Raises :class:`OmmError` (``NOTHING_TO_STORE``) when no bake has an OMM, i.e. every
+    triangle is a special index: a file without triangles is what NVIDIA's validator and
+    bary_tool reject, and the index buffers alone are the whole answer then.
     """
     if not bakes:
         raise OmmError("nothing to write: no baked primitive")
+    if all(b.omm_count == 0 for b in bakes):
+        raise OmmError(NOTHING_TO_STORE)
     values = bytearray()
     groups: list[tuple[Any, ...]] = []
     tris: list[tuple[int, int, int]] = []
@@ -438,8 +456,6 @@ def to_bary(bakes: Sequence[Bake]) -> bytes:
         mappings.append(b.indices)
         tri_first += len(d)
         mesh_first += len(b.indices)
-    if not values:
-        values += bytes(4)  # valueCount must not be 0: a file of special indices only
     mapping = np.concatenate(mappings) if mappings else np.zeros(0, np.int32)
     small = mapping.size == 0 or (int(mapping.max()) < 32768 and int(mapping.min()) >= -32768)
     mesh = {

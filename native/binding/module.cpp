@@ -648,7 +648,7 @@ NB_MODULE(_native, m) {
   m.def(
       "omm_bake",
       [](U32 indices, F32 uvs, Bytes levels, const std::vector<Image2D>& images, const OmmOptions& options,
-         nb::object progress) {
+         nb::object progress, nb::object cancel) {
         const size_t t = levels.shape(0);
         if (indices.shape(0) != 3 * t) throw nb::value_error("indices needs 3 entries per triangle");
         if (uvs.shape(0) % 2) throw nb::value_error("uvs holds (u, v) pairs");
@@ -657,7 +657,13 @@ NB_MODULE(_native, m) {
             throw nb::value_error(("triangle " + std::to_string(i) + ": subdivision level " +
                                    std::to_string(levels.data()[i]) + " is above 12")
                                       .c_str());
-        const omm::BakeOptions opt = omm_options(options);
+        omm::BakeOptions opt = omm_options(options);
+        U32 cancel_arr;
+        if (!cancel.is_none()) {
+          cancel_arr = nb::cast<U32>(cancel);
+          if (cancel_arr.shape(0) < 1) throw nb::value_error("cancel is a uint32 array of one element");
+          opt.cancel = cancel_arr.data();
+        }
         const std::vector<omm::Image> imgs = omm_images(images);
         omm::BakeInput in{uint32_t(t),   indices.data(), uint32_t(uvs.shape(0) / 2), uvs.data(),
                           levels.data(), imgs.data(),    uint32_t(imgs.size())};
@@ -678,12 +684,13 @@ NB_MODULE(_native, m) {
           r = omm::bake(in, opt, out);
         }
         if (r.status == omm::BakeStatus::BadIndex) throw nb::value_error("a triangle index is outside the UV array");
+        if (r.status == omm::BakeStatus::Canceled) throw CanceledError();
         if (r.status != omm::BakeStatus::Ok) throw nb::value_error("opacity micromap bake failed");
         return nb::make_tuple(nb::bytes(array.get(), r.array_size), nb::bytes(desc.get(), 8 * size_t(r.omm_count)),
                               index.release({t}), nb::make_tuple(r.states[0], r.states[1], r.states[2], r.states[3]),
                               r.nonfinite_triangles, r.bakes);
       },
-      "indices"_a, "uvs"_a, "levels"_a, "images"_a, "options"_a, "progress"_a.none());
+      "indices"_a, "uvs"_a, "levels"_a, "images"_a, "options"_a, "progress"_a.none(), "cancel"_a.none());
   m.def(
       "omm_alpha_ranges",
       [](F64 uv, const std::vector<Image2D>& images, const OmmOptions& options) {

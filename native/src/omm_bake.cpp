@@ -1128,6 +1128,9 @@ void alpha_ranges(uint32_t count, const double* uv, const Image* images, uint32_
 
 BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& out) {
   BakeResult r;
+  const auto canceled = [&opt] {
+    return opt.cancel && std::atomic_ref<uint32_t>(*const_cast<uint32_t*>(opt.cancel)).load(std::memory_order_relaxed);
+  };
   const uint32_t T = in.triangle_count;
   for (uint32_t t = 0; t < T; ++t)
     if (in.levels[t] > kMaxLevel) return r.status = BakeStatus::BadLevel, r;
@@ -1211,6 +1214,7 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
     workers.parallel_for(
         uint32_t(tasks.size()),
         [&](uint32_t k) {
+          if (canceled()) return;  // the rest of the loop is skipped; reported below
           const Task& task = tasks[k];
           const uint32_t t = bake_tri[task.bake];
           UV c[3];
@@ -1224,6 +1228,7 @@ BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& o
         },
         1, 1);  // one task at a time: their costs differ by orders of magnitude
   }
+  if (canceled()) return r.status = BakeStatus::Canceled, r;
   std::vector<std::array<uint64_t, 4>> bake_counts(B, {0, 0, 0, 0});
   for (size_t k = 0; k < tasks.size(); ++k)
     for (int i = 0; i < 4; ++i) bake_counts[tasks[k].bake][i] += counts[k][i];

@@ -107,12 +107,37 @@ def test_progress_reports_the_bakers_counters():
     c = load_case("synth10k")
     seen: list[tuple[int, int]] = []
     b = omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2, progress=lambda d, t: seen.append((d, t)))
-    assert len(seen) >= 2, seen  # called while it runs, then at the end
+    assert seen, seen  # at least at the end (how often while it runs depends on the machine)
     total = seen[-1][1]
     assert total == b.bakes * 4**7 and seen[-1][0] == total
-    assert all(0 <= d <= t == total for d, t in seen[1:]) and [d for d, _ in seen] == sorted(d for d, _ in seen)
+    # nothing before the total is known (it was (0, 0) on a loaded machine), never backwards
+    assert all(0 <= d <= t == total for d, t in seen) and [d for d, _ in seen] == sorted(d for d, _ in seen)
     plain = omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2)
     assert plain.array == b.array
+
+
+def test_cancel_stops_the_bake():
+    import threading
+
+    from microbake.cancel import CancelToken
+    from microbake.errors import Canceled
+
+    c = load_case("synth10k")
+    token = CancelToken()
+    token.cancel()
+    with pytest.raises(Canceled):
+        omm.bake(c.indices, c.uvs, c.alpha, level=7, threads=2, cancel=token)
+
+    # an exception from the progress callback cancels the native bake, which is joined first
+    class Stop(Exception):
+        pass
+
+    def stop(done: int, total: int) -> None:
+        raise Stop()
+
+    with pytest.raises(Stop):
+        omm.bake(c.indices, c.uvs, c.alpha, level=9, threads=2, progress=stop)
+    assert not [t for t in threading.enumerate() if t.name == "omm-bake"]
 
 
 def test_a_bary_of_special_indices_only_is_refused():

@@ -69,7 +69,10 @@ struct BakeOptions {
   Promotion promotion = Promotion::ForceOpaque;
   bool special_indices = true;  // uniform blocks become special indices
   bool dedup = true;            // identical UV triangles bake once, identical blocks share an OMM
-  uint32_t threads = 1;
+  uint32_t threads = 1;         // at most the CPUs; the output never depends on it
+  // Optional: another thread sets *cancel non-zero to stop the bake (BakeStatus::Canceled,
+  // within one bake task per thread); read, never written, here.
+  const uint32_t* cancel = nullptr;
 };
 
 struct BakeInput {
@@ -96,7 +99,7 @@ struct BakeOutput {
   uint64_t* progress = nullptr;
 };
 
-enum class BakeStatus : uint32_t { Ok = 0, BadLevel = 1, BadIndex = 2, BadImage = 3, BufferTooSmall = 4 };
+enum class BakeStatus : uint32_t { Ok = 0, BadLevel = 1, BadIndex = 2, BadImage = 3, BufferTooSmall = 4, Canceled = 5 };
 
 struct BakeResult {
   BakeStatus status = BakeStatus::Ok;

@@ -104,6 +104,7 @@ def omm_bake(
     images: list[npt.NDArray[np.float32] | npt.NDArray[np.uint8]],
     options: _OmmOptions,
     progress: npt.NDArray[np.uint64] | None,
+    cancel: npt.NDArray[np.uint32] | None,
 ) -> tuple[bytes, bytes, npt.NDArray[np.int32], tuple[int, int, int, int], int, int]: ...
 def omm_alpha_ranges(
     uv: npt.NDArray[np.float64], images: list[npt.NDArray[np.float32] | npt.NDArray[np.uint8]], options: _OmmOptions

@@ -21,6 +21,8 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import _native, _threads, bary
+from microbake.cancel import CancelToken
+from microbake.errors import Canceled
 
 __all__ = [
     "ADDRESS_MODES",
@@ -284,6 +286,7 @@ def bake(
     max_array_bytes: int | None = None,
     threads: int = 1,
     progress: Callable[[int, int], None] | None = None,
+    cancel: CancelToken | None = None,
 ) -> Bake:
     """Bakes one primitive.
 
@@ -296,6 +299,10 @@ def bake(
     under "ge", and a micro-triangle that touches it and is on the other side elsewhere is
     unknown. ``max_array_bytes`` lowers the highest
     levels one step at a time until the array data fits (never making a state wrong).
+    ``progress(done, total)`` is called from this thread while the bake runs (once the total
+    is known) and at its end; an exception it raises stops the native bake and propagates.
+    ``cancel``: a :class:`~microbake.cancel.CancelToken` another thread may cancel, which
+    makes the call raise :class:`~microbake.errors.Canceled` within one bake task per thread.
     """
     idx = np.ascontiguousarray(indices, dtype=np.int64).reshape(-1)
     if idx.size % 3:
@@ -332,9 +339,13 @@ def bake(
     idx32 = idx.astype(np.uint32)
     while True:
         try:
-            arr, desc, index, states, nonfinite, bakes = _run_native(idx32, uv, levels, images, opts, progress)
+            arr, desc, index, states, nonfinite, bakes = _run_native(
+                idx32, uv, levels, images, opts, progress, cancel or CancelToken()
+            )
         except ValueError as e:
             raise OmmError(str(e)) from None
+        except _native.Canceled:
+            raise Canceled("canceled") from None
         if max_array_bytes is None or len(arr) <= max_array_bytes:
             break
         top = int(levels.max())
@@ -353,25 +364,33 @@ def bake(
     )
 
 
-def _run_native(idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress: Any) -> Any:
+def _run_native(idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress: Any, cancel: CancelToken) -> Any:
     """The native bake; with ``progress``, on a thread of its own (it releases the GIL) while
-    this one reports its counters."""
+    this one reports its counters (nothing until the total is known). If ``progress`` raises,
+    the native bake is canceled and joined before the exception goes on."""
     if progress is None:
-        return _native.omm_bake(idx, uv, levels, images, opts, None)
+        return _native.omm_bake(idx, uv, levels, images, opts, None, cancel._flag)
     counter = np.zeros(2, np.uint64)
     box: dict[str, Any] = {}
 
     def run() -> None:
         try:
-            box["result"] = _native.omm_bake(idx, uv, levels, images, opts, counter)
+            box["result"] = _native.omm_bake(idx, uv, levels, images, opts, counter, cancel._flag)
         except BaseException as e:  # handed to the caller's thread
             box["error"] = e
 
     worker = threading.Thread(target=run, name="omm-bake", daemon=True)
     worker.start()
-    while worker.is_alive():
-        worker.join(0.1)
-        progress(int(counter[0]), int(counter[1]))
+    try:
+        while worker.is_alive():
+            worker.join(0.1)
+            done, total = int(counter[0]), int(counter[1])
+            if total:  # 0 until the native side has counted the distinct bakes
+                progress(done, total)
+    except BaseException:
+        cancel.cancel()
+        worker.join()
+        raise
     if "error" in box:
         raise box["error"]
     return box["result"]

@@ -7,7 +7,6 @@ import json
 import os
 import re
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -92,12 +91,14 @@ def test_jobs_lifecycle_cache_idempotency_list(svc: Service, tmp_path: Path) -> 
         assert done["status"] == "succeeded" and done["validation"]["passed"] is True
         assert done["progress"] == 1.0 and done["finished_at"] and done["started_at"]
         assert done["manifest"][0]["name"] == "validation.json"
-        # an identical request (defaults spelled out or not) is answered from the finished job
-        t0 = time.perf_counter()
+        # an identical request (defaults spelled out or not) is answered from the finished job:
+        # no new job is recorded, none is sent to the worker, the finished job is unchanged
+        before = c.get("/v1/jobs").json()["total"]
         cached = c.post("/v1/jobs", json={**body, "params": {}})
-        elapsed = time.perf_counter() - t0
         assert cached.status_code == 200 and cached.json()["cached"] is True and cached.json()["id"] == job["id"]
-        assert elapsed < 0.1, elapsed
+        assert "location" not in cached.headers
+        assert c.get("/v1/jobs").json()["total"] == before
+        assert c.get(f"/v1/jobs/{job['id']}").json() == done
         listing = c.get("/v1/jobs", params={"status": "succeeded", "kind": "validate", "limit": 1}).json()
         assert listing["total"] >= 1 and len(listing["items"]) == 1
         art = done["manifest"][0]["sha256"]

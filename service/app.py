@@ -7,6 +7,7 @@ bakes. A background thread runs the reaper (re-queues jobs whose worker went sil
 from __future__ import annotations
 
 import contextlib
+import logging
 import threading
 import time
 from collections.abc import AsyncIterator
@@ -17,11 +18,14 @@ from fastapi import FastAPI
 from microbake import __version__
 from microbake.service.config import Settings
 from microbake.service.db import Database
+from microbake.service.metrics import ServiceMetrics
 from microbake.service.problems import install_handlers
 from microbake.service.routes import artifacts, assets, health, jobs
 from microbake.service.store import make_store
 
 __all__ = ["create_app"]
+
+log = logging.getLogger("microbake.service")
 
 DESCRIPTION = """Bakes ray-tracing micromaps. Upload assets (content-addressed by SHA-256),
 submit jobs (`omm`, `dmm-compress`, `validate`), poll them, download their artifacts.
@@ -61,19 +65,28 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
             conn.ensure_connection(max_retries=1, timeout=2)
 
     stop = threading.Event()
+    metrics = ServiceMetrics(db)
 
     def reaper() -> None:
-        """Re-queues jobs whose worker went silent; about once an hour, collects garbage."""
+        """Re-queues jobs whose worker went silent; every ``gc_interval``, collects garbage.
+        A failed pass is logged and counted (/metrics), and the next pass tries again."""
         from microbake.service.gc import collect
 
         last_gc = 0.0
         while not stop.wait(settings.reaper_interval):
-            with contextlib.suppress(Exception):
+            try:
                 reap(settings, db, enqueue, queue_depth)
+            except Exception:
+                metrics.reaper_failures.inc()
+                log.exception("reaper pass failed")
             if time.monotonic() - last_gc > settings.gc_interval:
                 last_gc = time.monotonic()
-                with contextlib.suppress(Exception):
-                    collect(db, store, settings.gc_retention_seconds)
+                try:
+                    report = collect(db, store, settings.gc_retention_seconds)
+                    log.info("garbage collection: %s", report)
+                except Exception:
+                    metrics.gc_failures.inc()
+                    log.exception("garbage collection failed")
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
@@ -96,7 +109,7 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     state: Any = app.state
     state.settings, state.db, state.store, state.celery = settings, db, store, celery
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
-    state.queue_depth = queue_depth
+    state.queue_depth, state.metrics = queue_depth, metrics
     install_handlers(app)
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)

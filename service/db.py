@@ -15,7 +15,7 @@ from sqlalchemy import JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, I
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
-__all__ = ["Artifact", "Asset", "Base", "Database", "Job", "utcnow"]
+__all__ = ["Artifact", "Asset", "Base", "Database", "Job", "RetiredCounter", "utcnow"]
 
 
 def utcnow() -> dt.datetime:
@@ -73,6 +73,15 @@ class Artifact(Base):
     validation: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     valid: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+
+
+class RetiredCounter(Base):
+    """The part of a /metrics counter that came from jobs garbage collection has deleted
+    (``bake_seconds|omm``, ``job_duration_seconds_bucket|0.5``...): live sum + this."""
+
+    __tablename__ = "retired_counters"
+    name: Mapped[str] = mapped_column(String(128), primary_key=True)
+    value: Mapped[float] = mapped_column(Float)
 
 
 class Database:

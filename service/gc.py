@@ -14,6 +14,7 @@ from typing import Any
 from sqlalchemy import delete, select
 
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
+from microbake.service.metrics import retire
 from microbake.service.store import BlobStore, age
 
 __all__ = ["collect"]
@@ -26,6 +27,7 @@ def collect(db: Database, store: BlobStore, retention_seconds: float) -> dict[st
             select(Job.id).where(Job.status.in_(("succeeded", "failed", "canceled")), Job.finished_at < cutoff)
         ).all()
         if old_jobs:
+            retire(s, old_jobs)  # what they added to /metrics' counters stays counted
             s.execute(delete(Artifact).where(Artifact.job_id.in_(old_jobs)))
             s.execute(delete(Job).where(Job.id.in_(old_jobs)))
         used: set[str] = set()

@@ -8,8 +8,8 @@ pipeline runs, a heartbeat thread keeps ``heartbeat_at`` fresh and notices a can
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
+import logging
 import os
 import shutil
 import socket
@@ -28,6 +28,8 @@ from microbake.service.store import BlobStore, copy_to
 from microbake.worker.pipeline import JobInputError, run_pipeline
 
 __all__ = ["Canceled", "TransientError", "run_job", "worker_name"]
+
+log = logging.getLogger("microbake.worker")
 
 
 class TransientError(RuntimeError):
@@ -88,8 +90,8 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
                     if j.worker == me and j.status == "running":
                         j.heartbeat_at = utcnow()
                         j.progress, j.stage = state["progress"], state["stage"]
-            except OperationalError:
-                pass  # the next beat tries again
+            except OperationalError as e:  # the next beat tries again
+                log.warning("job %s: heartbeat not recorded (%s)", job_id, e)
 
     def progress(p: float, stage: str) -> None:
         state["progress"], state["stage"] = max(0.0, min(1.0, p)), stage
@@ -220,8 +222,10 @@ def reap(settings: Settings, db: Database, enqueue: Any, queue_depth: Any = None
     requeued = []
     depth = None
     if queue_depth is not None:
-        with contextlib.suppress(Exception):
+        try:
             depth = int(queue_depth())
+        except Exception as e:  # the broker is down: nothing is re-sent until it answers
+            log.warning("reaper: the broker's queue depth is unknown (%s: %s)", type(e).__name__, e)
     with db.session() as s:
         if depth == 0:
             for job in s.query(Job).filter(Job.status == "queued").all():

@@ -43,6 +43,19 @@ def wait_http(url: str, timeout: float = 30.0, proc: subprocess.Popen[bytes] | N
     raise TimeoutError(f"{url} did not answer within {timeout} s")
 
 
+def wait_until(check, timeout: float = 60.0, what: str = "the condition"):  # type: ignore[no-untyped-def]
+    """Polls ``check()`` until it returns something truthy (which is returned); a bound, not a
+    timing assertion: it fails only when the condition never comes."""
+    end = time.monotonic() + timeout
+    while True:
+        got = check()
+        if got:
+            return got
+        if time.monotonic() > end:
+            raise TimeoutError(f"{what} did not happen within {timeout} s")
+        time.sleep(0.05)
+
+
 class Proc:
     def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
         self.log = log

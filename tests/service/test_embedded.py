@@ -9,11 +9,12 @@ import re
 import subprocess
 from pathlib import Path
 
+import httpx
 import pytest
 
 from microbake import bary
 
-from .conftest import ROOT, SHARED, Service, kill_mid_bake, upload, wait_job
+from .conftest import ROOT, SHARED, Service, kill_mid_bake, upload, wait_job, wait_until
 
 PROBLEM = "application/problem+json"
 
@@ -429,3 +430,22 @@ def test_validate_job_checks_the_mesh(svc: Service, tmp_path: Path) -> None:
     assert right["mesh"] == {"triangles": len(indices), "bary_triangles": len(indices), "matches": True}
     assert right["passed"] is True
     assert wrong["mesh"]["matches"] is False and wrong["passed"] is False
+
+
+def test_gc_failures_are_logged_and_counted(tmp_path: Path) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_GC_INTERVAL": "0"})  # a collection every reaper pass
+    try:
+        broken = s.data / "blobs" / "zz"
+        broken.mkdir(parents=True)
+        (broken / ("0" * 62)).symlink_to(tmp_path / "nowhere")  # a blob entry that cannot be read
+
+        def failures() -> float:
+            text = httpx.get(f"{s.url}/metrics").text
+            return float(re.search(r"^microbake_gc_failures_total (\S+)$", text, re.M).group(1))
+
+        seen = [failures()]
+        wait_until(lambda: seen.append(failures()) or seen[-1] >= 2, what="two failed collections")
+        assert seen == sorted(seen)
+        assert "garbage collection failed" in s.api.output() and "FileNotFoundError" in s.api.output()
+    finally:
+        s.stop()

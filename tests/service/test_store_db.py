@@ -180,3 +180,37 @@ def test_reaper_resends_lost_messages_and_requeues_silent_workers(tmp_path: Path
     assert sorted(sent) == ["lost", "silent"]
     with db.session() as s:
         assert "lost its message" in s.get(Job, "lost").stage and s.get(Job, "waiting").stage == "s"
+
+
+def _metric_values(db: Database) -> dict[str, float]:
+    from prometheus_client import generate_latest
+
+    from microbake.service.metrics import ServiceMetrics
+
+    text = generate_latest(ServiceMetrics(db).registry).decode()
+    return {ln.rsplit(" ", 1)[0]: float(ln.rsplit(" ", 1)[1]) for ln in text.splitlines() if not ln.startswith("#")}
+
+
+def test_counters_never_go_down_when_gc_deletes_jobs(tmp_path: Path) -> None:
+    db = Database(f"sqlite:///{tmp_path / 'm.db'}")
+    db.migrate()
+    st = FileStore(tmp_path / "blobs")
+    long_ago, now = utcnow() - dt.timedelta(days=30), utcnow()
+    base = {"kind": "omm", "status": "succeeded", "inputs": {}, "params": {}, "cache_key": "k", "progress": 1}
+    with db.session() as s:
+        s.add(Job(id="old", **base, stage="done", attempts=1, finished_at=long_ago, duration_seconds=0.3,
+                  bake_seconds=2.0, micro_triangles=1000))  # fmt: skip
+        s.add(Job(id="new", **base, stage="done", attempts=1, finished_at=now, duration_seconds=7.0,
+                  bake_seconds=5.0, micro_triangles=24))  # fmt: skip
+    before = _metric_values(db)
+    assert before['microbake_bake_seconds_total{kind="omm"}'] == 7.0
+    assert before["microbake_job_duration_seconds_count"] == 2.0
+    assert gc.collect(db, st, retention_seconds=7 * 86400)["jobs_removed"] == 1
+    after = _metric_values(db)
+    assert after['microbake_jobs{state="succeeded"}'] == 1.0  # the gauge follows the table
+    counters = [k for k in before if "_total" in k or k.startswith("microbake_job_duration_seconds")]
+    assert counters and {k: after[k] for k in counters} == {k: before[k] for k in counters}
+    with db.session() as s:  # a later GC of the other job adds to the retired part
+        s.get(Job, "new").finished_at = long_ago
+    gc.collect(db, st, retention_seconds=7 * 86400)
+    assert {k: _metric_values(db)[k] for k in counters} == {k: before[k] for k in counters}

@@ -1,9 +1,11 @@
 """Garbage collection: blobs that no job or upload references, after a retention period.
 
-Finished jobs older than the retention go (with their artifact records); uploads not used
+Finished jobs older than the retention go (with the artifact records they own, unless a
+remaining job's manifest lists the same sha: that job becomes the owner); uploads not used
 by any remaining job and not touched within the retention go; then every stored blob that
-no asset or artifact record names, and that is older than the retention, is deleted. A
-blob written moments ago by an upload or a worker is never touched (the age check).
+no asset or artifact record and no remaining job names, and that is older than the
+retention, is deleted. A blob written or stored again moments ago by an upload or a worker
+is never touched (the age check: storing bytes that are already there refreshes their date).
 """
 
 from __future__ import annotations
@@ -26,23 +28,41 @@ def collect(db: Database, store: BlobStore, retention_seconds: float) -> dict[st
         old_jobs = s.scalars(
             select(Job.id).where(Job.status.in_(("succeeded", "failed", "canceled")), Job.finished_at < cutoff)
         ).all()
-        if old_jobs:
-            retire(s, old_jobs)  # what they added to /metrics' counters stays counted
-            s.execute(delete(Artifact).where(Artifact.job_id.in_(old_jobs)))
-            s.execute(delete(Job).where(Job.id.in_(old_jobs)))
+        gone = set(old_jobs)
+        # every sha a remaining job names: its inputs and its manifest (an artifact row exists
+        # once per sha, owned by the first job that stored it, so a later job with the same
+        # output lists a row another job owns)
         used: set[str] = set()
-        for inputs in s.scalars(select(Job.inputs)).all():
+        listed: dict[str, str] = {}  # sha -> a remaining job whose manifest names it
+        for job_id, inputs, manifest in s.execute(select(Job.id, Job.inputs, Job.manifest)).all():
+            if job_id in gone:
+                continue
             for v in inputs.values():
                 used.update(v.values() if isinstance(v, dict) else [v])
+            for m in manifest or []:
+                listed.setdefault(m["sha256"], job_id)
+        if old_jobs:
+            retire(s, old_jobs)  # what they added to /metrics' counters stays counted
+            for a in s.scalars(select(Artifact).where(Artifact.job_id.in_(old_jobs))).all():
+                if a.sha256 in listed:  # still listed by a live job: it becomes the owner
+                    a.job_id = listed[a.sha256]
+            s.flush()
+            s.execute(delete(Artifact).where(Artifact.job_id.in_(old_jobs)))
+            s.execute(delete(Job).where(Job.id.in_(old_jobs)))
         stale = [
             a.sha256 for a in s.scalars(select(Asset).where(Asset.last_used_at < cutoff)).all() if a.sha256 not in used
         ]
         if stale:
             s.execute(delete(Asset).where(Asset.sha256.in_(stale)))
         keep = set(s.scalars(select(Asset.sha256)).all()) | set(s.scalars(select(Artifact.sha256)).all())
+        keep |= used | set(listed)
     removed = []
     for sha, mtime in list(store.list()):
-        if sha not in keep and age(mtime) > retention_seconds:
-            store.delete(sha)
-            removed.append(sha)
+        if sha in keep or age(mtime) <= retention_seconds:
+            continue
+        with db.session() as s:  # recorded since the pass above (an upload or a job just now)?
+            if s.get(Asset, sha) is not None or s.get(Artifact, sha) is not None:
+                continue
+        store.delete(sha)
+        removed.append(sha)
     return {"jobs_removed": len(old_jobs), "assets_removed": len(stale), "blobs_removed": len(removed)}

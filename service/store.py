@@ -8,6 +8,7 @@ upload is never held whole in memory, and both check the hash when reading.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -113,6 +114,7 @@ class FileStore:
         dst = self.path(sha256)
         if dst.is_file():
             path.unlink(missing_ok=True)
+            _touch(dst)
             return
         dst.parent.mkdir(parents=True, exist_ok=True)
         os.replace(path, dst)
@@ -121,6 +123,7 @@ class FileStore:
     def put_bytes(self, data: bytes) -> str:
         sha = hashlib.sha256(data).hexdigest()
         if self.exists(sha):
+            _touch(self.path(sha))
             return sha
         fd, name = tempfile.mkstemp(prefix="blob-", dir=self.tmp)
         with os.fdopen(fd, "wb") as f:
@@ -165,6 +168,12 @@ class FileStore:
         probe.unlink()
 
 
+def _touch(path: Path) -> None:
+    """Stored again: the blob is as young as its newest use (garbage collection's age check)."""
+    with contextlib.suppress(FileNotFoundError):  # collected in between: the record check sees it
+        os.utime(path)
+
+
 def _fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -203,7 +212,9 @@ class S3Store:
 
     def put_file(self, path: Path, sha256: str) -> None:
         try:
-            if not self.exists(sha256):
+            if self.exists(sha256):
+                self._touch(sha256)
+            else:
                 with open(path, "rb") as f:
                     self.s3.upload_fileobj(f, self.bucket, self.key(sha256))
         finally:
@@ -211,9 +222,22 @@ class S3Store:
 
     def put_bytes(self, data: bytes) -> str:
         sha = hashlib.sha256(data).hexdigest()
-        if not self.exists(sha):
+        if self.exists(sha):
+            self._touch(sha)
+        else:
             self.s3.put_object(Bucket=self.bucket, Key=self.key(sha), Body=data)
         return sha
+
+    def _touch(self, sha256: str) -> None:
+        """Stored again: a copy onto itself renews LastModified (garbage collection's age check)."""
+        key = self.key(sha256)
+        self.s3.copy_object(
+            Bucket=self.bucket,
+            Key=key,
+            CopySource={"Bucket": self.bucket, "Key": key},
+            Metadata={"stored": str(int(time.time()))},
+            MetadataDirective="REPLACE",
+        )
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
         body = self.s3.get_object(Bucket=self.bucket, Key=self.key(sha256))["Body"]

@@ -70,6 +70,10 @@ def test_s3_store_against_moto(tmp_path: Path, moto_url: str, monkeypatch: pytes
         st.get_bytes(sha)
     st.delete(sha)
     assert not st.exists(sha)
+    again = st.put_bytes(b"stored twice")
+    first = st.s3.head_object(Bucket="microbake-test", Key=f"blobs/{again}")["Metadata"]
+    assert st.put_bytes(b"stored twice") == again and st.get_bytes(again) == b"stored twice"
+    assert st.s3.head_object(Bucket="microbake-test", Key=f"blobs/{again}")["Metadata"] != first  # renewed
 
 
 def test_gc_removes_only_unreferenced_old_blobs(tmp_path: Path) -> None:
@@ -125,7 +129,7 @@ def test_migrations_and_models(tmp_path: Path, backend: str) -> None:
         from sqlalchemy import text
 
         with db.engine.begin() as c:
-            c.execute(text("DROP TABLE IF EXISTS artifacts, jobs, assets, alembic_version CASCADE"))
+            c.execute(text("DROP TABLE IF EXISTS retired_counters, artifacts, jobs, assets, alembic_version CASCADE"))
     db.migrate("0001")  # the first schema, with a job that succeeded before durations were stored
     import datetime as dt
 
@@ -214,3 +218,31 @@ def test_counters_never_go_down_when_gc_deletes_jobs(tmp_path: Path) -> None:
         s.get(Job, "new").finished_at = long_ago
     gc.collect(db, st, retention_seconds=7 * 86400)
     assert {k: _metric_values(db)[k] for k in counters} == {k: before[k] for k in counters}
+
+
+def test_gc_keeps_an_output_a_newer_job_still_lists(tmp_path: Path) -> None:
+    """Two jobs with the same output: one artifact row, owned by the first. When GC deletes
+    the older job, the newer one's manifest must stay downloadable."""
+    db = Database(f"sqlite:///{tmp_path / 'm.db'}")
+    db.migrate()
+    st = FileStore(tmp_path / "blobs")
+    shared = st.put_bytes(b"the same output")
+    long_ago = utcnow() - dt.timedelta(days=30)
+    manifest = [{"name": "o.json", "sha256": shared, "size": 15, "media_type": "application/json"}]
+    base = {"kind": "validate", "status": "succeeded", "inputs": {}, "params": {}, "progress": 1, "stage": "done"}
+    with db.session() as s:
+        s.add(Job(id="older", cache_key="k1", attempts=1, finished_at=long_ago, manifest=manifest, **base))
+        s.add(Job(id="newer", cache_key="k2", attempts=1, finished_at=utcnow(), manifest=manifest, **base))
+        s.flush()
+        s.add(Artifact(sha256=shared, size=15, media_type="application/json", name="o.json", job_id="older"))
+    old = time.time() - 40 * 86400
+    os.utime(st.path(shared), (old, old))  # the newer job stored identical bytes: the file kept its date
+    report = gc.collect(db, st, retention_seconds=7 * 86400)
+    assert report["jobs_removed"] == 1 and report["blobs_removed"] == 0
+    with db.session() as s:
+        row = s.get(Artifact, shared)
+        assert row is not None and row.job_id == "newer" and s.get(Job, "older") is None
+    assert st.get_bytes(shared) == b"the same output"
+    # storing identical bytes again renews the blob's date, so a run in between cannot lose it
+    os.utime(st.path(shared), (old, old))
+    assert st.put_bytes(b"the same output") == shared and time.time() - st.path(shared).stat().st_mtime < 86400

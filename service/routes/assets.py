@@ -24,6 +24,20 @@ def _record(a: AssetRow) -> Asset:
     return Asset(sha256=a.sha256, size=a.size, media_type=a.media_type, filename=a.filename)
 
 
+_MAX_NAME = 512  # characters: assets.filename is a String(512)
+
+
+def clean_filename(name: str) -> str:
+    """The stored file name: the last path component; 422 when no database could store it
+    (PostgreSQL holds no NUL in text) or it is longer than the column."""
+    base = PurePosixPath(name.replace("\\", "/")).name or "upload.bin"
+    if any(ord(c) < 32 or ord(c) == 127 for c in base):
+        raise ApiError(422, f"the file name {base!r} has a control character (NUL, newline...); rename the file")
+    if len(base) > _MAX_NAME:
+        raise ApiError(422, f"the file name is {len(base)} characters long; the limit is {_MAX_NAME}")
+    return base
+
+
 _MAX_PART_HEADERS = 16 * 1024  # bytes of headers per part
 _MAX_FIELDS = 1024 * 1024  # bytes of non-file parts in all
 
@@ -73,6 +87,7 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             if out is not None:
                 raise ApiError(422, "the multipart body has more than one file part; upload one file per request")
             st["in_file"], st["filename"] = True, disp[b"filename"].decode("utf-8", "replace")
+            clean_filename(st["filename"])  # refused before a byte of it is stored
             out = Spool(folder, limit)
 
     def on_part_data(data: bytes, start: int, end: int) -> None:
@@ -166,11 +181,15 @@ async def upload_asset(
                 raise ApiError(
                     422, "a raw upload needs ?filename=NAME (e.g. scene.glb); or send multipart -F file=@..."
                 )
-            name = filename
+            name = clean_filename(filename)
             path, sha, size = await spool(request.stream(), tmp_dir, limit)
     except TooLarge as e:
         raise ApiError(413, f"{e} (MICROBAKE_MAX_UPLOAD_BYTES)") from None
-    name = PurePosixPath(name.replace("\\", "/")).name or "upload.bin"
+    try:
+        name = clean_filename(name)
+    except ApiError:
+        path.unlink(missing_ok=True)
+        raise
     if size == 0:
         path.unlink(missing_ok=True)
         raise ApiError(422, "the upload is empty")

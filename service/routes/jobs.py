@@ -131,9 +131,17 @@ def create_job(
     return to_model(row)
 
 
+def _job_id(job_id: str) -> str:
+    """A job id this API could have made (a UUID, 36 characters): anything else is no job,
+    without asking a database that may not even store it (PostgreSQL: no NUL in text)."""
+    if len(job_id) > 36 or any(ord(c) < 32 for c in job_id):
+        raise ApiError(404, f"no job {job_id[:40]!r}; job ids are the UUIDs POST /v1/jobs returns")
+    return job_id
+
+
 def _get(request: Request, job_id: str) -> JobRow:
     with request.app.state.db.session() as s:
-        row: JobRow | None = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, _job_id(job_id))
     if row is None:
         raise ApiError(404, f"no job {job_id}")
     return row
@@ -170,7 +178,8 @@ def list_jobs(
             try:
                 created, jid = base64.urlsafe_b64decode(cursor.encode()).decode().split("|", 1)
                 at = datetime.fromisoformat(created)
-            except (ValueError, UnicodeDecodeError):
+                _job_id(jid)
+            except (ValueError, UnicodeDecodeError, ApiError):
                 raise ApiError(422, "cursor is not a next_cursor this API returned") from None
             q = q.where((JobRow.created_at < at) | ((JobRow.created_at == at) & (JobRow.id < jid)))
         rows = s.scalars(q.order_by(JobRow.created_at.desc(), JobRow.id.desc()).limit(limit + 1)).all()
@@ -192,7 +201,7 @@ def list_jobs(
 )
 def cancel_job(request: Request, job_id: str) -> Job:
     with request.app.state.db.session() as s:
-        row: JobRow | None = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, _job_id(job_id))
         if row is None:
             raise ApiError(404, f"no job {job_id}")
         if row.status in ("succeeded", "failed"):
@@ -212,7 +221,7 @@ def cancel_job(request: Request, job_id: str) -> Job:
 )
 def retry_job(request: Request, job_id: str) -> Job:
     with request.app.state.db.session() as s:
-        row: JobRow | None = s.get(JobRow, job_id)
+        row: JobRow | None = s.get(JobRow, _job_id(job_id))
         if row is None:
             raise ApiError(404, f"no job {job_id}")
         if row.status not in ("failed", "canceled"):

@@ -18,6 +18,7 @@ from fastapi import FastAPI
 from microbake import __version__
 from microbake.service.config import Settings
 from microbake.service.db import Database
+from microbake.service.guard import HostOriginGuard, host_check
 from microbake.service.metrics import ServiceMetrics
 from microbake.service.problems import install_handlers
 from microbake.service.routes import artifacts, assets, health, jobs
@@ -33,7 +34,14 @@ Every error is RFC 9457 `application/problem+json`. Writes need a bearer token w
 write scope, reads one with read or write scope (unless the server runs open on loopback)."""
 
 
-def create_app(settings: Settings, *, open_access: bool = False, run_reaper: bool = True) -> FastAPI:
+def create_app(
+    settings: Settings,
+    *,
+    open_access: bool = False,
+    run_reaper: bool = True,
+    bind: tuple[str, int] | None = None,
+) -> FastAPI:
+    """``bind``: the address served (host, port), for the default ``allowed_hosts``."""
     from microbake.worker.celery_app import TASK_NAME, make_celery
     from microbake.worker.runner import reap
 
@@ -111,6 +119,21 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
     state.queue_depth, state.metrics = queue_depth, metrics
     install_handlers(app)
+    if settings.cors_origins:
+        from starlette.middleware.cors import CORSMiddleware
+
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "HEAD", "POST"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
+            expose_headers=["Location", "Retry-After"],
+        )
+    app.add_middleware(
+        HostOriginGuard,
+        allowed_hosts=host_check(settings.allowed_hosts, bind),
+        cors_origins=frozenset(settings.cors_origins),
+    )  # added last: it runs first
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)
     return app

@@ -44,6 +44,8 @@ class Settings:
     gc_interval: float
     worker_concurrency: int
     bake_threads: int
+    allowed_hosts: tuple[str, ...] = ()  # Host header values served; () = the bound address's defaults
+    cors_origins: tuple[str, ...] = ()  # origins granted CORS (and writes without a token)
 
     @property
     def embedded_broker(self) -> bool:
@@ -68,6 +70,12 @@ def _tokens(value: Any) -> tuple[Token, ...]:
                 raise ValueError("each [[tokens]] entry needs token = ... and scope = 'read' | 'write'")
             out.append(Token(str(item["token"]), str(item["scope"])))
     return tuple(out)
+
+
+def _names(value: Any) -> tuple[str, ...]:
+    """A comma-separated string or a TOML list, lower-cased, without blanks."""
+    items = value.split(",") if isinstance(value, str) else list(value or [])
+    return tuple(str(x).strip().lower().rstrip("/") for x in items if str(x).strip())
 
 
 def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] | None = None) -> Settings:
@@ -110,4 +118,6 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         gc_interval=float(get("gc_interval", 3600.0)),
         worker_concurrency=int(get("worker_concurrency", 1)),
         bake_threads=int(get("bake_threads", 1)),
+        allowed_hosts=_names(get("allowed_hosts", "")),
+        cors_origins=_names(get("cors_origins", "")),
     )

@@ -97,10 +97,6 @@ def serve_cmd(
     if open_access and not _loopback(host):
         fail(f"no tokens configured: set MICROBAKE_TOKENS=read:TOKEN,write:TOKEN to serve on {host}", code=2)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        app = create_app(settings, open_access=open_access)
-    except Exception as e:
-        fail(f"cannot start: {type(e).__name__}: {e}", code=1)
     sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -108,6 +104,10 @@ def serve_cmd(
     except OSError as e:
         fail(f"cannot listen on {host}:{port}: {e.strerror}", code=2)
     port = sock.getsockname()[1]
+    try:
+        app = create_app(settings, open_access=open_access, bind=(host, port))
+    except Exception as e:
+        fail(f"cannot start: {type(e).__name__}: {e}", code=1)
     sup = None
     if settings.embedded_broker and not no_worker:
         env = dict(os.environ, MICROBAKE_DATA_DIR=str(settings.data_dir))

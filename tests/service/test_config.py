@@ -54,3 +54,16 @@ def test_gc_command(tmp_path: Path) -> None:
         "assets_removed": 0,
         "blobs_removed": 1,
     }
+
+
+def test_allowed_hosts_and_cors_origins(tmp_path: Path) -> None:
+    from microbake.service.guard import host_check
+
+    s = load_settings(
+        env={"MICROBAKE_ALLOWED_HOSTS": "Mb.Example:8000, other", "MICROBAKE_CORS_ORIGINS": "https://d.x/"}
+    )
+    assert s.allowed_hosts == ("mb.example:8000", "other") and s.cors_origins == ("https://d.x",)
+    assert host_check(s.allowed_hosts, ("127.0.0.1", 8000)) == {"mb.example:8000", "other"}
+    default = host_check((), ("127.0.0.1", 8123))
+    assert default == {"127.0.0.1:8123", "localhost:8123", "[::1]:8123"}
+    assert host_check((), ("0.0.0.0", 80)) is None and host_check(("*",), ("127.0.0.1", 1)) is None

@@ -449,3 +449,65 @@ def test_gc_failures_are_logged_and_counted(tmp_path: Path) -> None:
         assert "garbage collection failed" in s.api.output() and "FileNotFoundError" in s.api.output()
     finally:
         s.stop()
+
+
+def test_host_and_origin_are_checked(svc: Service) -> None:
+    """DNS rebinding (a foreign Host) is 400; a cross-origin write without a token is 403;
+    same-origin, tool (no Origin) and token-bearing requests work; no CORS unless configured."""
+    port = svc.port
+    raw = {"content": b"guarded", "params": {"filename": "g.bin"}}
+    with svc.client() as c:
+        for host in ("evil.example", f"evil.example:{port}", "127.0.0.1:1"):
+            r = c.get("/v1/jobs", headers={"Host": host})
+            assert r.status_code == 400 and r.headers["content-type"] == PROBLEM, r.text
+            assert "MICROBAKE_ALLOWED_HOSTS" in r.json()["detail"]
+        for host in (f"localhost:{port}", f"127.0.0.1:{port}", f"[::1]:{port}"):
+            assert c.get("/healthz", headers={"Host": host}).status_code == 200
+        for cross in (
+            {"Origin": "http://evil.example"},
+            {"Origin": "null"},
+            {"Origin": f"http://localhost:{port + 1}"},
+            {"Sec-Fetch-Site": "cross-site"},
+        ):
+            r = c.post("/v1/assets", headers=cross, **raw)
+            assert r.status_code == 403 and r.headers["content-type"] == PROBLEM, (cross, r.text)
+            assert "cross-origin" in r.json()["detail"]
+            r = c.post("/v1/jobs", headers=cross, json={"kind": "validate", "inputs": {}})
+            assert r.status_code == 403, r.text
+        assert c.get("/v1/jobs", headers={"Origin": "http://evil.example"}).status_code == 200  # reads: CORS hides them
+        assert "access-control-allow-origin" not in c.get("/healthz", headers={"Origin": "http://evil.example"}).headers
+        same = {"Origin": f"http://127.0.0.1:{port}", "Sec-Fetch-Site": "same-origin"}
+        assert c.post("/v1/assets", headers=same, **raw).status_code in (200, 201)
+        assert c.post("/v1/assets", **raw).status_code in (200, 201)  # curl, httpx: no Origin
+        token = {"Origin": "http://evil.example", "Authorization": "Bearer any"}
+        assert c.post("/v1/assets", headers=token, **raw).status_code in (200, 201)
+
+
+def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None:
+    dash = "http://dash.example:3000"
+    s = Service(tmp_path, env={"MICROBAKE_TOKENS": "write:w-token", "MICROBAKE_CORS_ORIGINS": dash})
+    try:
+        with s.client() as anon, s.client("w-token") as writer:
+            pre = anon.options(
+                "/v1/jobs",
+                headers={
+                    "Origin": dash,
+                    "Access-Control-Request-Method": "POST",
+                    "Access-Control-Request-Headers": "authorization,content-type",
+                },
+            )
+            assert pre.status_code == 200 and pre.headers["access-control-allow-origin"] == dash
+            r = writer.post("/v1/assets", params={"filename": "d.bin"}, content=b"dash", headers={"Origin": dash})
+            assert r.status_code == 201 and r.headers["access-control-allow-origin"] == dash
+            other = writer.get("/v1/jobs", headers={"Origin": "http://evil.example"})
+            assert other.status_code == 200 and "access-control-allow-origin" not in other.headers
+            r = anon.post(
+                "/v1/assets", params={"filename": "d.bin"}, content=b"x", headers={"Origin": "http://evil.example"}
+            )
+            assert r.status_code == 403 and r.headers["content-type"] == PROBLEM
+            r = writer.post(
+                "/v1/assets", params={"filename": "e.bin"}, content=b"e", headers={"Origin": "http://evil.example"}
+            )
+            assert r.status_code == 201  # a token: not a forgeable browser request
+    finally:
+        s.stop()

@@ -5,13 +5,14 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import logging
 import uuid
 from datetime import UTC, datetime
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from pydantic import ValidationError
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
 from microbake.api.models import Job, JobCreate, JobList, JobStatus, normalise_params
@@ -22,6 +23,7 @@ from microbake.service.problems import ApiError
 from microbake.worker.pipeline import BAKER_VERSION
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+log = logging.getLogger("microbake.service")
 
 _ROLES = {"omm": {"mesh", "texture", "files"}, "dmm-compress": {"bary", "mesh"}, "validate": {"bary", "mesh"}}
 
@@ -56,6 +58,7 @@ def _cache_key(kind: str, inputs: dict[str, Any], params: dict[str, Any]) -> str
     responses={
         200: {"model": Job, "description": "A cached result or the job of a repeated Idempotency-Key"},
         404: {"description": "An input asset does not exist"},
+        503: {"description": "The broker is unreachable: nothing was recorded (Retry-After)"},
     },
     dependencies=[Depends(require("write"))],
 )
@@ -126,9 +129,36 @@ def create_job(
             first = s.scalars(select(JobRow).where(JobRow.idempotency_key == idempotency_key)).one()
         response.status_code = 200
         return to_model(first)
-    request.app.state.enqueue(row.id)
+    if not _send(request, row.id):
+        # not sent: take the job back, so a retry of this request (with or without its
+        # Idempotency-Key) makes it once; a job a worker already took stays (it was sent)
+        with db.session() as s:
+            gone = s.execute(
+                delete(JobRow).where(JobRow.id == row.id, JobRow.status == "queued", JobRow.attempts == 0)
+            ).rowcount
+        if gone:
+            raise ApiError(
+                503,
+                "the job broker is unreachable, so the job was not recorded; send the same request again "
+                f"after {RETRY_AFTER} s",
+                headers={"Retry-After": str(RETRY_AFTER)},
+            )
     response.headers["Location"] = f"/v1/jobs/{row.id}"
     return to_model(row)
+
+
+RETRY_AFTER = 5  # seconds, for a 503 when the broker is down
+
+
+def _send(request: Request, job_id: str) -> bool:
+    """Enqueues the job; False (logged, counted) when the broker cannot be reached."""
+    try:
+        request.app.state.enqueue(job_id)
+        return True
+    except Exception as e:
+        request.app.state.metrics.enqueue_failures.inc()
+        log.warning("job %s: not sent to the broker (%s: %s)", job_id, type(e).__name__, e)
+        return False
 
 
 def _job_id(job_id: str) -> str:
@@ -228,5 +258,11 @@ def retry_job(request: Request, job_id: str) -> Job:
             raise ApiError(409, f"job {job_id} is {row.status}; only failed or canceled jobs are retried")
         row.status, row.stage, row.progress, row.error = "queued", "queued for retry", 0.0, None
         row.finished_at, row.worker, row.attempts, row.heartbeat_at = None, None, 0, utcnow()
-    request.app.state.enqueue(job_id)
+    if not _send(request, job_id):  # queued: the reaper sends it once the broker answers
+        raise ApiError(
+            503,
+            f"the job broker is unreachable; job {job_id} is queued again and will be sent when the broker "
+            "answers (retrying this request is not needed)",
+            headers={"Retry-After": str(RETRY_AFTER)},
+        )
     return to_model(_get(request, job_id))

@@ -61,12 +61,15 @@ def make_celery(settings: Settings) -> Celery:
 
     @app.task(name=TASK_NAME, bind=True, max_retries=5)  # type: ignore[untyped-decorator]
     def run_job_task(self: Any, job_id: str) -> str:
-        from microbake.worker.runner import TransientError, run_job
+        from microbake.worker.runner import TransientError, give_up, run_job
 
         db, store = _resources(settings)
         try:
             return run_job(job_id, settings, db, store)
         except TransientError as e:
+            if self.request.retries >= self.max_retries:  # bounded: the job fails, it does not wait forever
+                give_up(db, job_id, str(e)[:500])
+                return "gave up"
             raise self.retry(exc=e, countdown=min(60, 2**self.request.retries)) from e
 
     return app

@@ -8,7 +8,9 @@ pipeline runs, a heartbeat thread keeps ``heartbeat_at`` fresh and notices a can
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import errno
 import logging
 import os
 import shutil
@@ -24,7 +26,7 @@ from sqlalchemy.exc import OperationalError
 
 from microbake.service.config import Settings
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
-from microbake.service.store import BlobStore, copy_to
+from microbake.service.store import BlobStore, IntegrityError, copy_to
 from microbake.worker.pipeline import JobInputError, run_pipeline
 
 __all__ = ["Canceled", "TransientError", "run_job", "worker_name"]
@@ -38,6 +40,20 @@ class TransientError(RuntimeError):
 
 class Canceled(RuntimeError):
     pass
+
+
+class MissingBlob(JobInputError):
+    """An input's record exists but the store has lost (or corrupted) its bytes."""
+
+
+# Retried (bounded): the machine may recover. ENOSPC/EDQUOT fail the job (507); any other
+# OSError while handling the inputs comes from the inputs themselves (a name too long, a
+# path that cannot exist) and fails the job at once (422): retrying cannot change it.
+TRANSIENT_ERRNOS = frozenset(
+    {errno.EAGAIN, errno.EINTR, errno.EMFILE, errno.ENFILE, errno.ENOMEM, errno.EBUSY, errno.EIO, errno.ETIMEDOUT}
+)
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+TRANSIENT_RETRIES = 5  # the Celery task's max_retries: transient faults fail the job after these
 
 
 def worker_name() -> str:
@@ -67,6 +83,10 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
             fresh = beat is not None and (now - beat).total_seconds() < settings.stale_after
             if job.status == "running" and job.worker != me and fresh:
                 return "held by another worker"
+            if job.attempts >= settings.max_attempts + TRANSIENT_RETRIES:  # however it got here again
+                job.status, job.finished_at, job.stage = "failed", now, "failed"
+                job.error = _problem("Gave up", f"the job was tried {job.attempts} times; last: {job.stage}", 503)
+                return "gave up"
             job.status, job.worker, job.attempts = "running", me, job.attempts + 1
             job.started_at = job.started_at or now
             started = _aware(job.started_at) or now
@@ -151,19 +171,29 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
         return "succeeded"
     except Canceled:
         return "canceled"
+    except MissingBlob as e:
+        _finish(db, job_id, me, "failed", _problem("An input's bytes are missing from the store", str(e)))
+        return "failed"
     except JobInputError as e:
         _finish(db, job_id, me, "failed", _problem("The job's input cannot be baked", str(e)))
         return "failed"
-    except (OperationalError, OSError, ConnectionError) as e:
-        # transient: back to queued for the retry
-        with db.session() as s:
-            s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.worker == me, Job.status == "running")
-                .values(status="queued", stage=f"retrying after: {e}", worker=None)
-            )
+    except OSError as e:
+        if isinstance(e, ConnectionError | TimeoutError) or e.errno in TRANSIENT_ERRNOS:
+            _requeue(db, job_id, me, e)
+            raise TransientError(str(e)) from e
+        if e.errno in DISK_FULL_ERRNOS:
+            detail = f"the worker's disk is full ({_os_error(e, work)}); free space, then retry the job"
+            _finish(db, job_id, me, "failed", _problem("Insufficient storage", detail, 507))
+            return "failed (disk full)"
+        _finish(db, job_id, me, "failed", _problem("The job's input cannot be baked", _os_error(e, work)))
+        return "failed"
+    except OperationalError as e:  # the database: transient, back to queued for the retry
+        _requeue(db, job_id, me, e)
         raise TransientError(str(e)) from e
     except Exception as e:  # a bug: fail the job with what happened, keep the worker alive
+        if _store_unreachable(e):
+            _requeue(db, job_id, me, e)
+            raise TransientError(str(e)) from e
         if type(e).__name__ in ("SoftTimeLimitExceeded", "TimeLimitExceeded"):
             detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
             _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))
@@ -175,6 +205,52 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
         stop.set()
         beater.join(timeout=5)
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _os_error(e: OSError, work: Path) -> str:
+    """What failed, with paths relative to the work folder (and shortened)."""
+    name = ""
+    if e.filename is not None:
+        name = os.fsdecode(e.filename)
+        with contextlib.suppress(ValueError):
+            name = str(Path(name).relative_to(work))
+        name = f": {name[:120]}{'...' if len(name) > 120 else ''}"
+    return f"{e.strerror or type(e).__name__}{name}"
+
+
+def _store_unreachable(e: BaseException) -> bool:
+    """S3 (botocore) could not be reached or answered a server error: worth retrying."""
+    try:
+        from botocore.exceptions import BotoCoreError, ClientError
+    except ImportError:
+        return False
+    if isinstance(e, ClientError):
+        return int(e.response.get("ResponseMetadata", {}).get("HTTPStatusCode", 0)) >= 500
+    return isinstance(e, BotoCoreError)
+
+
+def _requeue(db: Database, job_id: str, me: str, e: BaseException) -> None:
+    with db.session() as s:
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.worker == me, Job.status == "running")
+            .values(status="queued", stage=f"retrying after: {e}"[:256], worker=None)
+        )
+
+
+def give_up(db: Database, job_id: str, reason: str) -> None:
+    """A transient fault outlasted its retries: the job fails (503) instead of waiting."""
+    with db.session() as s:
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status == "queued")
+            .values(
+                status="failed",
+                stage="failed",
+                finished_at=utcnow(),
+                error=_problem("Gave up", f"a transient fault outlasted {TRANSIENT_RETRIES} retries: {reason}", 503),
+            )
+        )
 
 
 def _finish(db: Database, job_id: str, me: str, status: str, problem: dict[str, Any]) -> None:
@@ -206,9 +282,20 @@ def _fetch(
             names[role] = a.filename
             a.last_used_at = utcnow()
     for i, (role, sha) in enumerate(wanted):
+        if not store.exists(sha):
+            raise MissingBlob(
+                f"input {role}: the bytes of asset {sha} ({names[role]}) are missing from the store; "
+                "upload the same file again (POST /v1/assets repairs the store), then retry the job"
+            )
         dst = work / f"in{i}"
-        with open(dst, "wb") as f:
-            copy_to(store, sha, f)
+        try:
+            with open(dst, "wb") as f:
+                copy_to(store, sha, f)
+        except IntegrityError:
+            raise MissingBlob(
+                f"input {role}: the stored bytes of asset {sha} ({names[role]}) are corrupt; "
+                "upload the same file again, then retry the job"
+            ) from None
         files[role] = dst
     return files, names
 

@@ -196,9 +196,9 @@ async def upload_asset(
     with db.session() as s:
         existing = s.get(AssetRow, sha)
         if existing is not None:
-            path.unlink(missing_ok=True)
-            if not store.exists(sha):  # the record outlived its blob (GC, disk loss): store it again
-                raise ApiError(409, "this asset's blob is missing from the store; upload it again later")
+            # the same bytes (same sha): stored again, which also repairs a record that
+            # outlived its blob (disk loss, a blob deleted by hand)
+            store.put_file(path, sha)
             existing.last_used_at = utcnow()
             response.status_code = 200
             return _record(existing)

@@ -93,6 +93,10 @@ def create_job(
             errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"]} for x in e.errors()],
         ) from None
     inputs = body.model_dump()["inputs"]
+    for role, value in inputs.items():
+        if isinstance(value, dict):
+            for rel in value:
+                _check_relative(f"inputs.{role}", rel)
     shas = [v for v in inputs.values() if isinstance(v, str)]
     shas += [v for d in inputs.values() if isinstance(d, dict) for v in d.values()]
     with db.session() as s:
@@ -159,6 +163,20 @@ def _send(request: Request, job_id: str) -> bool:
         request.app.state.metrics.enqueue_failures.inc()
         log.warning("job %s: not sent to the broker (%s: %s)", job_id, type(e).__name__, e)
         return False
+
+
+def _check_relative(where: str, rel: str) -> None:
+    """A key of inputs.files: a relative path that a work folder can hold."""
+    parts = rel.replace("\\", "/").split("/")
+    bad = None
+    if not rel or rel.startswith("/") or any(p in ("", ".", "..") for p in parts):
+        bad = "must be a relative path inside the folder (no empty, '.' or '..' parts)"
+    elif any(ord(c) < 32 for c in rel):
+        bad = "has a control character"
+    elif len(rel.encode()) > 1024 or any(len(p.encode()) > 255 for p in parts):
+        bad = "is too long (each part at most 255 bytes, the whole at most 1024)"
+    if bad:
+        raise ApiError(422, f"{where} key {rel[:80]!r}{'...' if len(rel) > 80 else ''} {bad}")
 
 
 def _job_id(job_id: str) -> str:

@@ -14,7 +14,7 @@ import pytest
 
 from microbake import bary
 
-from .conftest import ROOT, SHARED, Service, kill_mid_bake, upload, wait_job, wait_until
+from .conftest import GVF_DIR, ROOT, SHARED, Service, kill_mid_bake, upload, wait_job, wait_until
 
 PROBLEM = "application/problem+json"
 
@@ -511,3 +511,35 @@ def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None
             assert r.status_code == 201  # a token: not a forgeable browser request
     finally:
         s.stop()
+
+
+def test_poison_inputs_fail_once_and_a_lost_blob_is_repaired_by_uploading_it(svc: Service, tmp_path: Path) -> None:
+    import zipfile
+
+    bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
+    with svc.client() as c:
+        # an inputs.files key no folder can hold: refused at once
+        gltf = upload(c, GVF_DIR / "GlassVaseFlowers.gltf")["sha256"]
+        body = {"kind": "omm", "inputs": {"mesh": gltf, "files": {"x" * 5000: gltf}}}
+        r = c.post("/v1/jobs", json=body)
+        assert r.status_code == 422 and "too long" in r.json()["detail"], r.text
+        # an OS error while unpacking the input (a zip member name too long for the disk): fails once
+        z = tmp_path / "long.zip"
+        with zipfile.ZipFile(z, "w") as f:
+            f.writestr("scene/" + "n" * 300 + ".gltf", "{}")
+        sha = upload(c, z)["sha256"]
+        failed = wait_job(c, c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": sha}}).json()["id"])
+        assert failed["status"] == "failed" and failed["attempts"] == 1, failed
+        assert 400 <= failed["error"]["status"] < 500 and "name too long" in failed["error"]["detail"].lower()
+        # a blob lost from the store: a clear failure; uploading the same bytes repairs it
+        sha = upload(c, bary_file)["sha256"]
+        blob = svc.data / "blobs" / sha[:2] / sha[2:]
+        blob.unlink()
+        job = c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}, "params": {"strict": False}})
+        failed = wait_job(c, job.json()["id"])
+        assert failed["status"] == "failed" and failed["attempts"] == 1, failed
+        assert failed["error"]["status"] == 422 and "missing from the store" in failed["error"]["detail"]
+        r = c.post("/v1/assets", files={"file": (bary_file.name, bary_file.read_bytes())})
+        assert r.status_code == 200 and blob.read_bytes() == bary_file.read_bytes(), r.text
+        assert c.post(f"/v1/jobs/{failed['id']}/retry").status_code == 202
+        assert wait_job(c, failed["id"])["status"] == "succeeded"

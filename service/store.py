@@ -80,12 +80,15 @@ class Spool:
 
 
 async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple[Path, str, int]:
-    """Streams an upload into a temporary file while hashing it: (path, sha256, size)."""
+    """Streams an upload into a temporary file while hashing it: (path, sha256, size). The
+    fsync at the end runs off the event loop."""
+    from starlette.concurrency import run_in_threadpool
+
     s = Spool(folder, limit)
     try:
         async for chunk in chunks:
             s.write(chunk)
-        return s.finish()
+        return await run_in_threadpool(s.finish)
     except BaseException:
         s.abort()
         raise

@@ -122,7 +122,9 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             raise ApiError(400, f"malformed multipart body (it ends before its closing boundary); {hint}")
         if out is None:
             raise ApiError(422, f"the multipart body has no file part ({hint})")
-        path, sha, size = out.finish()
+        from starlette.concurrency import run_in_threadpool
+
+        path, sha, size = await run_in_threadpool(out.finish)  # the fsync: off the event loop
         return path, sha, size, st["filename"]
     except BaseException as e:
         if out is not None:
@@ -193,20 +195,42 @@ async def upload_asset(
     if size == 0:
         path.unlink(missing_ok=True)
         raise ApiError(422, "the upload is empty")
-    with db.session() as s:
-        existing = s.get(AssetRow, sha)
-        if existing is not None:
-            # the same bytes (same sha): stored again, which also repairs a record that
-            # outlived its blob (disk loss, a blob deleted by hand)
+    from starlette.concurrency import run_in_threadpool
+
+    # the store (S3: network) and the database block: off the event loop, so every other
+    # request, /readyz included, goes on meanwhile
+    record, created = await run_in_threadpool(_store_upload, db, store, path, sha, size, name)
+    if created:
+        response.headers["Location"] = f"/v1/assets/{sha}"
+    else:
+        response.status_code = 200
+    return record
+
+
+def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: str) -> tuple[Asset, bool]:
+    """Stores a spooled upload and its record: (record, created)."""
+    from sqlalchemy.exc import IntegrityError as DuplicateRow
+
+    try:
+        with db.session() as s:
+            existing = s.get(AssetRow, sha)
+            # the same bytes again are stored again: that repairs a record that outlived its
+            # blob (disk loss, a blob deleted by hand) and renews the blob's date
             store.put_file(path, sha)
-            existing.last_used_at = utcnow()
-            response.status_code = 200
-            return _record(existing)
-        store.put_file(path, sha)
-        row = AssetRow(sha256=sha, size=size, media_type=media_type_for(name), filename=name)
-        s.add(row)
-    response.headers["Location"] = f"/v1/assets/{sha}"
-    return _record(row)
+            if existing is not None:
+                existing.last_used_at = utcnow()
+                return _record(existing), False
+            row = AssetRow(sha256=sha, size=size, media_type=media_type_for(name), filename=name)
+            s.add(row)
+    except DuplicateRow:  # the same bytes uploaded at the same moment: the first record wins
+        with db.session() as s:
+            first = s.get(AssetRow, sha)
+            if first is None:
+                raise
+            return _record(first), False
+    finally:
+        path.unlink(missing_ok=True)
+    return _record(row), True
 
 
 def _lookup(request: Request, sha256: str) -> AssetRow:

@@ -543,3 +543,45 @@ def test_poison_inputs_fail_once_and_a_lost_blob_is_repaired_by_uploading_it(svc
         assert r.status_code == 200 and blob.read_bytes() == bary_file.read_bytes(), r.text
         assert c.post(f"/v1/jobs/{failed['id']}/retry").status_code == 202
         assert wait_job(c, failed["id"])["status"] == "succeeded"
+
+
+def test_health_answers_while_an_upload_is_in_progress(tmp_path: Path) -> None:
+    """A slow upload, then its database write held up by a lock this test holds: /healthz and
+    /readyz answer meanwhile (the upload's blocking calls run off the event loop)."""
+    import sqlite3
+    import threading
+
+    s = Service(tmp_path)
+    try:
+        go = threading.Event()
+        data = os.urandom(200_000)
+        result: dict = {}
+
+        def trickle():
+            yield data[:1000]
+            go.wait(60)
+            yield data[1000:]
+
+        def send() -> None:
+            with s.client() as c:
+                result["r"] = c.post("/v1/assets", params={"filename": "slow.bin"}, content=trickle())
+
+        lock = sqlite3.connect(s.data / "microbake.db", timeout=30, isolation_level=None)
+        uploader = threading.Thread(target=send)
+        uploader.start()
+        with s.client() as c:
+            assert c.get("/healthz").status_code == 200 and uploader.is_alive()  # mid-body
+            lock.execute("BEGIN IMMEDIATE")  # the upload's INSERT must wait for this lock
+            go.set()
+            import hashlib
+
+            sha = hashlib.sha256(data).hexdigest()
+            wait_until(lambda: (s.data / "blobs" / sha[:2] / sha[2:]).exists(), what="the blob stored")
+            assert c.get("/healthz").status_code == 200
+            assert c.get("/readyz").status_code == 200
+            assert uploader.is_alive() and "r" not in result  # answered while the upload waits
+        lock.execute("COMMIT")
+        uploader.join(60)
+        assert result["r"].status_code == 201, result["r"].text
+    finally:
+        s.stop()

@@ -516,7 +516,6 @@ def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None
 def test_poison_inputs_fail_once_and_a_lost_blob_is_repaired_by_uploading_it(svc: Service, tmp_path: Path) -> None:
     import zipfile
 
-    bary_file = SHARED / "vectors" / "bary" / "valid" / "disp_dispc1_bird_lvl3_2tri.bary"
     with svc.client() as c:
         # an inputs.files key no folder can hold: refused at once
         gltf = upload(c, GVF_DIR / "GlassVaseFlowers.gltf")["sha256"]
@@ -532,10 +531,15 @@ def test_poison_inputs_fail_once_and_a_lost_blob_is_repaired_by_uploading_it(svc
         assert failed["status"] == "failed" and failed["attempts"] == 1, failed
         assert 400 <= failed["error"]["status"] < 500 and "name too long" in failed["error"]["detail"].lower()
         # a blob lost from the store: a clear failure; uploading the same bytes repairs it
+        from tests.dmm_fixtures import displacement_bary
+
+        bary_file = tmp_path / "lost.bary"
+        bary_file.write_bytes(displacement_bary(w=5, h=1, level=1)[0])  # bytes no other test uploads
         sha = upload(c, bary_file)["sha256"]
         blob = svc.data / "blobs" / sha[:2] / sha[2:]
         blob.unlink()
         job = c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}, "params": {"strict": False}})
+        assert job.status_code == 202, job.text  # baked, not answered from a cache
         failed = wait_job(c, job.json()["id"])
         assert failed["status"] == "failed" and failed["attempts"] == 1, failed
         assert failed["error"]["status"] == 422 and "missing from the store" in failed["error"]["detail"]

@@ -24,6 +24,20 @@ def _record(a: AssetRow) -> Asset:
     return Asset(sha256=a.sha256, size=a.size, media_type=a.media_type, filename=a.filename)
 
 
+_MAX_NAME = 512  # characters: assets.filename is a String(512)
+
+
+def clean_filename(name: str) -> str:
+    """The stored file name: the last path component; 422 when no database could store it
+    (PostgreSQL holds no NUL in text) or it is longer than the column."""
+    base = PurePosixPath(name.replace("\\", "/")).name or "upload.bin"
+    if any(ord(c) < 32 or ord(c) == 127 for c in base):
+        raise ApiError(422, f"the file name {base!r} has a control character (NUL, newline...); rename the file")
+    if len(base) > _MAX_NAME:
+        raise ApiError(422, f"the file name is {len(base)} characters long; the limit is {_MAX_NAME}")
+    return base
+
+
 _MAX_PART_HEADERS = 16 * 1024  # bytes of headers per part
 _MAX_FIELDS = 1024 * 1024  # bytes of non-file parts in all
 
@@ -73,6 +87,7 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             if out is not None:
                 raise ApiError(422, "the multipart body has more than one file part; upload one file per request")
             st["in_file"], st["filename"] = True, disp[b"filename"].decode("utf-8", "replace")
+            clean_filename(st["filename"])  # refused before a byte of it is stored
             out = Spool(folder, limit)
 
     def on_part_data(data: bytes, start: int, end: int) -> None:
@@ -107,7 +122,9 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
             raise ApiError(400, f"malformed multipart body (it ends before its closing boundary); {hint}")
         if out is None:
             raise ApiError(422, f"the multipart body has no file part ({hint})")
-        path, sha, size = out.finish()
+        from starlette.concurrency import run_in_threadpool
+
+        path, sha, size = await run_in_threadpool(out.finish)  # the fsync: off the event loop
         return path, sha, size, st["filename"]
     except BaseException as e:
         if out is not None:
@@ -166,28 +183,54 @@ async def upload_asset(
                 raise ApiError(
                     422, "a raw upload needs ?filename=NAME (e.g. scene.glb); or send multipart -F file=@..."
                 )
-            name = filename
+            name = clean_filename(filename)
             path, sha, size = await spool(request.stream(), tmp_dir, limit)
     except TooLarge as e:
         raise ApiError(413, f"{e} (MICROBAKE_MAX_UPLOAD_BYTES)") from None
-    name = PurePosixPath(name.replace("\\", "/")).name or "upload.bin"
+    try:
+        name = clean_filename(name)
+    except ApiError:
+        path.unlink(missing_ok=True)
+        raise
     if size == 0:
         path.unlink(missing_ok=True)
         raise ApiError(422, "the upload is empty")
-    with db.session() as s:
-        existing = s.get(AssetRow, sha)
-        if existing is not None:
-            path.unlink(missing_ok=True)
-            if not store.exists(sha):  # the record outlived its blob (GC, disk loss): store it again
-                raise ApiError(409, "this asset's blob is missing from the store; upload it again later")
-            existing.last_used_at = utcnow()
-            response.status_code = 200
-            return _record(existing)
-        store.put_file(path, sha)
-        row = AssetRow(sha256=sha, size=size, media_type=media_type_for(name), filename=name)
-        s.add(row)
-    response.headers["Location"] = f"/v1/assets/{sha}"
-    return _record(row)
+    from starlette.concurrency import run_in_threadpool
+
+    # the store (S3: network) and the database block: off the event loop, so every other
+    # request, /readyz included, goes on meanwhile
+    record, created = await run_in_threadpool(_store_upload, db, store, path, sha, size, name)
+    if created:
+        response.headers["Location"] = f"/v1/assets/{sha}"
+    else:
+        response.status_code = 200
+    return record
+
+
+def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: str) -> tuple[Asset, bool]:
+    """Stores a spooled upload and its record: (record, created)."""
+    from sqlalchemy.exc import IntegrityError as DuplicateRow
+
+    try:
+        with db.session() as s:
+            existing = s.get(AssetRow, sha)
+            # the same bytes again are stored again: that repairs a record that outlived its
+            # blob (disk loss, a blob deleted by hand) and renews the blob's date
+            store.put_file(path, sha)
+            if existing is not None:
+                existing.last_used_at = utcnow()
+                return _record(existing), False
+            row = AssetRow(sha256=sha, size=size, media_type=media_type_for(name), filename=name)
+            s.add(row)
+    except DuplicateRow:  # the same bytes uploaded at the same moment: the first record wins
+        with db.session() as s:
+            first = s.get(AssetRow, sha)
+            if first is None:
+                raise
+            return _record(first), False
+    finally:
+        path.unlink(missing_ok=True)
+    return _record(row), True
 
 
 def _lookup(request: Request, sha256: str) -> AssetRow:

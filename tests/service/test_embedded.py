@@ -7,14 +7,14 @@ import json
 import os
 import re
 import subprocess
-import time
 from pathlib import Path
 
+import httpx
 import pytest
 
 from microbake import bary
 
-from .conftest import ROOT, SHARED, Service, kill_mid_bake, upload, wait_job
+from .conftest import GVF_DIR, ROOT, SHARED, Service, kill_mid_bake, upload, wait_job, wait_until
 
 PROBLEM = "application/problem+json"
 
@@ -92,12 +92,14 @@ def test_jobs_lifecycle_cache_idempotency_list(svc: Service, tmp_path: Path) -> 
         assert done["status"] == "succeeded" and done["validation"]["passed"] is True
         assert done["progress"] == 1.0 and done["finished_at"] and done["started_at"]
         assert done["manifest"][0]["name"] == "validation.json"
-        # an identical request (defaults spelled out or not) is answered from the finished job
-        t0 = time.perf_counter()
+        # an identical request (defaults spelled out or not) is answered from the finished job:
+        # no new job is recorded, none is sent to the worker, the finished job is unchanged
+        before = c.get("/v1/jobs").json()["total"]
         cached = c.post("/v1/jobs", json={**body, "params": {}})
-        elapsed = time.perf_counter() - t0
         assert cached.status_code == 200 and cached.json()["cached"] is True and cached.json()["id"] == job["id"]
-        assert elapsed < 0.1, elapsed
+        assert "location" not in cached.headers
+        assert c.get("/v1/jobs").json()["total"] == before
+        assert c.get(f"/v1/jobs/{job['id']}").json() == done
         listing = c.get("/v1/jobs", params={"status": "succeeded", "kind": "validate", "limit": 1}).json()
         assert listing["total"] >= 1 and len(listing["items"]) == 1
         art = done["manifest"][0]["sha256"]
@@ -428,3 +430,162 @@ def test_validate_job_checks_the_mesh(svc: Service, tmp_path: Path) -> None:
     assert right["mesh"] == {"triangles": len(indices), "bary_triangles": len(indices), "matches": True}
     assert right["passed"] is True
     assert wrong["mesh"]["matches"] is False and wrong["passed"] is False
+
+
+def test_gc_failures_are_logged_and_counted(tmp_path: Path) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_GC_INTERVAL": "0"})  # a collection every reaper pass
+    try:
+        broken = s.data / "blobs" / "zz"
+        broken.mkdir(parents=True)
+        (broken / ("0" * 62)).symlink_to(tmp_path / "nowhere")  # a blob entry that cannot be read
+
+        def failures() -> float:
+            text = httpx.get(f"{s.url}/metrics").text
+            return float(re.search(r"^microbake_gc_failures_total (\S+)$", text, re.M).group(1))
+
+        seen = [failures()]
+        wait_until(lambda: seen.append(failures()) or seen[-1] >= 2, what="two failed collections")
+        assert seen == sorted(seen)
+        assert "garbage collection failed" in s.api.output() and "FileNotFoundError" in s.api.output()
+    finally:
+        s.stop()
+
+
+def test_host_and_origin_are_checked(svc: Service) -> None:
+    """DNS rebinding (a foreign Host) is 400; a cross-origin write without a token is 403;
+    same-origin, tool (no Origin) and token-bearing requests work; no CORS unless configured."""
+    port = svc.port
+    raw = {"content": b"guarded", "params": {"filename": "g.bin"}}
+    with svc.client() as c:
+        for host in ("evil.example", f"evil.example:{port}", "127.0.0.1:1"):
+            r = c.get("/v1/jobs", headers={"Host": host})
+            assert r.status_code == 400 and r.headers["content-type"] == PROBLEM, r.text
+            assert "MICROBAKE_ALLOWED_HOSTS" in r.json()["detail"]
+        for host in (f"localhost:{port}", f"127.0.0.1:{port}", f"[::1]:{port}"):
+            assert c.get("/healthz", headers={"Host": host}).status_code == 200
+        for cross in (
+            {"Origin": "http://evil.example"},
+            {"Origin": "null"},
+            {"Origin": f"http://localhost:{port + 1}"},
+            {"Sec-Fetch-Site": "cross-site"},
+        ):
+            r = c.post("/v1/assets", headers=cross, **raw)
+            assert r.status_code == 403 and r.headers["content-type"] == PROBLEM, (cross, r.text)
+            assert "cross-origin" in r.json()["detail"]
+            r = c.post("/v1/jobs", headers=cross, json={"kind": "validate", "inputs": {}})
+            assert r.status_code == 403, r.text
+        assert c.get("/v1/jobs", headers={"Origin": "http://evil.example"}).status_code == 200  # reads: CORS hides them
+        assert "access-control-allow-origin" not in c.get("/healthz", headers={"Origin": "http://evil.example"}).headers
+        same = {"Origin": f"http://127.0.0.1:{port}", "Sec-Fetch-Site": "same-origin"}
+        assert c.post("/v1/assets", headers=same, **raw).status_code in (200, 201)
+        assert c.post("/v1/assets", **raw).status_code in (200, 201)  # curl, httpx: no Origin
+        token = {"Origin": "http://evil.example", "Authorization": "Bearer any"}
+        assert c.post("/v1/assets", headers=token, **raw).status_code in (200, 201)
+
+
+def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None:
+    dash = "http://dash.example:3000"
+    s = Service(tmp_path, env={"MICROBAKE_TOKENS": "write:w-token", "MICROBAKE_CORS_ORIGINS": dash})
+    try:
+        with s.client() as anon, s.client("w-token") as writer:
+            pre = anon.options(
+                "/v1/jobs",
+                headers={
+                    "Origin": dash,
+                    "Access-Control-Request-Method": "POST",
+                    "Access-Control-Request-Headers": "authorization,content-type",
+                },
+            )
+            assert pre.status_code == 200 and pre.headers["access-control-allow-origin"] == dash
+            r = writer.post("/v1/assets", params={"filename": "d.bin"}, content=b"dash", headers={"Origin": dash})
+            assert r.status_code == 201 and r.headers["access-control-allow-origin"] == dash
+            other = writer.get("/v1/jobs", headers={"Origin": "http://evil.example"})
+            assert other.status_code == 200 and "access-control-allow-origin" not in other.headers
+            r = anon.post(
+                "/v1/assets", params={"filename": "d.bin"}, content=b"x", headers={"Origin": "http://evil.example"}
+            )
+            assert r.status_code == 403 and r.headers["content-type"] == PROBLEM
+            r = writer.post(
+                "/v1/assets", params={"filename": "e.bin"}, content=b"e", headers={"Origin": "http://evil.example"}
+            )
+            assert r.status_code == 201  # a token: not a forgeable browser request
+    finally:
+        s.stop()
+
+
+def test_poison_inputs_fail_once_and_a_lost_blob_is_repaired_by_uploading_it(svc: Service, tmp_path: Path) -> None:
+    import zipfile
+
+    with svc.client() as c:
+        # an inputs.files key no folder can hold: refused at once
+        gltf = upload(c, GVF_DIR / "GlassVaseFlowers.gltf")["sha256"]
+        body = {"kind": "omm", "inputs": {"mesh": gltf, "files": {"x" * 5000: gltf}}}
+        r = c.post("/v1/jobs", json=body)
+        assert r.status_code == 422 and "too long" in r.json()["detail"], r.text
+        # an OS error while unpacking the input (a zip member name too long for the disk): fails once
+        z = tmp_path / "long.zip"
+        with zipfile.ZipFile(z, "w") as f:
+            f.writestr("scene/" + "n" * 300 + ".gltf", "{}")
+        sha = upload(c, z)["sha256"]
+        failed = wait_job(c, c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": sha}}).json()["id"])
+        assert failed["status"] == "failed" and failed["attempts"] == 1, failed
+        assert 400 <= failed["error"]["status"] < 500 and "name too long" in failed["error"]["detail"].lower()
+        # a blob lost from the store: a clear failure; uploading the same bytes repairs it
+        from tests.dmm_fixtures import displacement_bary
+
+        bary_file = tmp_path / "lost.bary"
+        bary_file.write_bytes(displacement_bary(w=5, h=1, level=1)[0])  # bytes no other test uploads
+        sha = upload(c, bary_file)["sha256"]
+        blob = svc.data / "blobs" / sha[:2] / sha[2:]
+        blob.unlink()
+        job = c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}, "params": {"strict": False}})
+        assert job.status_code == 202, job.text  # baked, not answered from a cache
+        failed = wait_job(c, job.json()["id"])
+        assert failed["status"] == "failed" and failed["attempts"] == 1, failed
+        assert failed["error"]["status"] == 422 and "missing from the store" in failed["error"]["detail"]
+        r = c.post("/v1/assets", files={"file": (bary_file.name, bary_file.read_bytes())})
+        assert r.status_code == 200 and blob.read_bytes() == bary_file.read_bytes(), r.text
+        assert c.post(f"/v1/jobs/{failed['id']}/retry").status_code == 202
+        assert wait_job(c, failed["id"])["status"] == "succeeded"
+
+
+def test_health_answers_while_an_upload_is_in_progress(tmp_path: Path) -> None:
+    """A slow upload, then its database write held up by a lock this test holds: /healthz and
+    /readyz answer meanwhile (the upload's blocking calls run off the event loop)."""
+    import sqlite3
+    import threading
+
+    s = Service(tmp_path)
+    try:
+        go = threading.Event()
+        data = os.urandom(200_000)
+        result: dict = {}
+
+        def trickle():
+            yield data[:1000]
+            go.wait(60)
+            yield data[1000:]
+
+        def send() -> None:
+            with s.client() as c:
+                result["r"] = c.post("/v1/assets", params={"filename": "slow.bin"}, content=trickle())
+
+        lock = sqlite3.connect(s.data / "microbake.db", timeout=30, isolation_level=None)
+        uploader = threading.Thread(target=send)
+        uploader.start()
+        with s.client() as c:
+            assert c.get("/healthz").status_code == 200 and uploader.is_alive()  # mid-body
+            lock.execute("BEGIN IMMEDIATE")  # the upload's INSERT must wait for this lock
+            go.set()
+            import hashlib
+
+            sha = hashlib.sha256(data).hexdigest()
+            wait_until(lambda: (s.data / "blobs" / sha[:2] / sha[2:]).exists(), what="the blob stored")
+            assert c.get("/healthz").status_code == 200
+            assert c.get("/readyz").status_code == 200
+            assert uploader.is_alive() and "r" not in result  # answered while the upload waits
+        lock.execute("COMMIT")
+        uploader.join(60)
+        assert result["r"].status_code == 201, result["r"].text
+    finally:
+        s.stop()

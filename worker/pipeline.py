@@ -19,6 +19,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
+from microbake.cancel import CancelToken
 
 __all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
 
@@ -185,7 +186,13 @@ def _omm(
     return Result(outputs, stats, validation, micro_triangles=mt, bake_seconds=bake_seconds)
 
 
-def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], progress: Progress) -> Result:
+def _dmm(
+    files: dict[str, Path],
+    names: dict[str, str],
+    params: dict[str, Any],
+    progress: Progress,
+    cancel: CancelToken | None = None,
+) -> Result:
     data = files["bary"].read_bytes()
     mesh = None
     if "mesh" in files:
@@ -208,6 +215,7 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
             strategy=params["strategy"],
             mips=params.get("mips", False),
             threads=params.get("_threads", 1),
+            cancel=cancel,
         )
     except (dmm.DmmError, ValueError) as e:
         raise JobInputError(f"{names['bary']}: {e}") from None
@@ -248,10 +256,18 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
 
 
 def run_pipeline(
-    kind: str, files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+    kind: str,
+    files: dict[str, Path],
+    names: dict[str, str],
+    params: dict[str, Any],
+    work: Path,
+    progress: Progress,
+    cancel: CancelToken | None = None,
 ) -> Result:
     """``files``: input role -> local path (glTF side files as ``files/<relative uri>``);
-    ``names``: role -> the asset's file name."""
+    ``names``: role -> the asset's file name. ``cancel`` stops a running native bake (the omm
+    bake also stops when ``progress`` raises); either way ``microbake.errors.Canceled`` or
+    the progress callback's exception comes out."""
     if kind == "omm":
         if "mesh" not in files:
             raise JobInputError("an omm job needs inputs.mesh")
@@ -259,7 +275,7 @@ def run_pipeline(
     if kind == "dmm-compress":
         if "bary" not in files:
             raise JobInputError("a dmm-compress job needs inputs.bary")
-        return _dmm(files, names, params, progress)
+        return _dmm(files, names, params, progress, cancel)
     if kind == "validate":
         if "bary" not in files:
             raise JobInputError("a validate job needs inputs.bary")

@@ -3,7 +3,9 @@
 Idempotent: a finished or canceled job is left alone; a job another worker holds (fresh
 heartbeat) is left to it; the final write is a compare-and-set on (status running, this
 worker), so a job succeeds once even when its message is delivered twice. While the
-pipeline runs, a heartbeat thread keeps ``heartbeat_at`` fresh and notices a cancel.
+pipeline runs, a heartbeat thread keeps ``heartbeat_at`` fresh and notices a cancel or the
+soft time limit: it cancels the bake's token, which the native loops poll, so the worker is
+free again within a fraction of a second instead of when the bake would have ended.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import shutil
 import socket
 import tempfile
 import threading
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -24,6 +27,8 @@ from typing import Any
 from sqlalchemy import update
 from sqlalchemy.exc import OperationalError
 
+from microbake import errors
+from microbake.cancel import CancelToken
 from microbake.service.config import Settings
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.store import BlobStore, IntegrityError, copy_to
@@ -54,6 +59,7 @@ TRANSIENT_ERRNOS = frozenset(
 )
 DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
 TRANSIENT_RETRIES = 5  # the Celery task's max_retries: transient faults fail the job after these
+CANCEL_CHECK_SECONDS = 0.25  # how often a running job looks for a cancel (heartbeats stay at their interval)
 
 
 def worker_name() -> str:
@@ -96,26 +102,35 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
         raise TransientError(str(e)) from e
 
     stop = threading.Event()
-    canceled = threading.Event()
+    canceled, timed_out = threading.Event(), threading.Event()
+    token = CancelToken()  # what the native bake polls
     state: dict[str, Any] = {"progress": 0.0, "stage": "fetching inputs"}
+    deadline = time.monotonic() + settings.job_soft_time_limit
+    check_every = min(settings.heartbeat_seconds, CANCEL_CHECK_SECONDS)
 
     def beat_loop() -> None:
-        while not stop.wait(settings.heartbeat_seconds):
+        next_beat = 0.0
+        while not stop.wait(check_every):
+            if time.monotonic() > deadline and not timed_out.is_set():
+                timed_out.set()
+                token.cancel()
             try:
                 with db.session() as s:
                     j = s.get(Job, job_id)
                     if j is None or j.status == "canceled":
                         canceled.set()
+                        token.cancel()
                         continue
-                    if j.worker == me and j.status == "running":
+                    if j.worker == me and j.status == "running" and time.monotonic() >= next_beat:
                         j.heartbeat_at = utcnow()
                         j.progress, j.stage = state["progress"], state["stage"]
+                        next_beat = time.monotonic() + settings.heartbeat_seconds
             except OperationalError as e:  # the next beat tries again
                 log.warning("job %s: heartbeat not recorded (%s)", job_id, e)
 
     def progress(p: float, stage: str) -> None:
         state["progress"], state["stage"] = max(0.0, min(1.0, p)), stage
-        if canceled.is_set():
+        if token.canceled:
             raise Canceled()
 
     beater = threading.Thread(target=beat_loop, name=f"heartbeat-{job_id}", daemon=True)
@@ -125,8 +140,8 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
     try:
         files, names = _fetch(inputs, db, store, work)
         params["_threads"] = settings.bake_threads
-        result = run_pipeline(kind, files, names, params, work, progress)
-        if canceled.is_set():
+        result = run_pipeline(kind, files, names, params, work, progress, token)
+        if token.canceled:
             raise Canceled()
         progress(0.95, "storing outputs")
         manifest = []
@@ -169,7 +184,11 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
                 s.rollback()
                 return "lost the job to another worker or a cancel"
         return "succeeded"
-    except Canceled:
+    except (Canceled, errors.Canceled):
+        if timed_out.is_set() and not canceled.is_set():
+            detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
+            _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))
+            return "timed out"
         return "canceled"
     except MissingBlob as e:
         _finish(db, job_id, me, "failed", _problem("An input's bytes are missing from the store", str(e)))

@@ -78,7 +78,7 @@ def create_app(
     def reaper() -> None:
         """Re-queues jobs whose worker went silent; every ``gc_interval``, collects garbage.
         A failed pass is logged and counted (/metrics), and the next pass tries again."""
-        from microbake.service.gc import collect
+        from microbake.service.gc import clean_work, collect
 
         last_gc = 0.0
         while not stop.wait(settings.reaper_interval):
@@ -91,6 +91,7 @@ def create_app(
                 last_gc = time.monotonic()
                 try:
                     report = collect(db, store, settings.gc_retention_seconds)
+                    report["work_folders_removed"] = clean_work(db, settings.data_dir / "work", settings.stale_after)
                     log.info("garbage collection: %s", report)
                 except Exception:
                     metrics.gc_failures.inc()

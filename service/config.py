@@ -46,6 +46,8 @@ class Settings:
     bake_threads: int
     allowed_hosts: tuple[str, ...] = ()  # Host header values served; () = the bound address's defaults
     cors_origins: tuple[str, ...] = ()  # origins granted CORS (and writes without a token)
+    upload_read_timeout: float = 60.0  # seconds an upload may go without sending a byte (408)
+    max_concurrent_uploads: int = 64  # uploads in progress at once; beyond: 503 with Retry-After
 
     @property
     def embedded_broker(self) -> bool:
@@ -120,4 +122,6 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         bake_threads=int(get("bake_threads", 1)),
         allowed_hosts=_names(get("allowed_hosts", "")),
         cors_origins=_names(get("cors_origins", "")),
+        upload_read_timeout=float(get("upload_read_timeout", 60.0)),
+        max_concurrent_uploads=int(get("max_concurrent_uploads", 64)),
     )

@@ -6,11 +6,19 @@ by any remaining job and not touched within the retention go; then every stored 
 no asset or artifact record and no remaining job names, and that is older than the
 retention, is deleted. A blob written or stored again moments ago by an upload or a worker
 is never touched (the age check: storing bytes that are already there refreshes their date).
+
+``clean_work`` removes the job work folders (``data_dir/work/job-<id>-*``) that crashed or
+killed runs left behind: every folder that no running job with a fresh heartbeat holds
+(a job whose worker went silent holds none) and that is older than a grace period (a
+folder a worker has just made for the job it has just claimed is never touched).
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import shutil
+import time
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy import delete, select
@@ -19,7 +27,39 @@ from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.metrics import retire
 from microbake.service.store import BlobStore, age
 
-__all__ = ["collect"]
+__all__ = ["clean_work", "collect"]
+
+
+def clean_work(db: Database, work_dir: Path, stale_after: float, grace: float | None = None) -> int:
+    """Removes the work folders no live run holds, older than ``grace`` seconds (default
+    ``stale_after``); returns how many went."""
+    if not work_dir.is_dir():
+        return 0
+    grace = stale_after if grace is None else grace
+    cutoff = utcnow() - dt.timedelta(seconds=stale_after)
+    with db.session() as s:
+        live = {
+            job_id
+            for job_id, beat in s.execute(select(Job.id, Job.heartbeat_at).where(Job.status == "running")).all()
+            if beat is not None and (beat.replace(tzinfo=dt.UTC) if beat.tzinfo is None else beat) >= cutoff
+        }
+    removed = 0
+    for d in work_dir.iterdir():
+        # job-<id>-<mkdtemp suffix>: the suffix has no "-"
+        job_id = d.name[4:].rsplit("-", 1)[0] if d.name.startswith("job-") else None
+        if job_id in live:
+            continue
+        try:
+            if time.time() - d.lstat().st_mtime <= grace:
+                continue
+        except FileNotFoundError:
+            continue
+        if d.is_dir() and not d.is_symlink():
+            shutil.rmtree(d, ignore_errors=True)
+        else:
+            d.unlink(missing_ok=True)
+        removed += 1
+    return removed
 
 
 def collect(db: Database, store: BlobStore, retention_seconds: float) -> dict[str, Any]:

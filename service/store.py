@@ -9,6 +9,7 @@ upload is never held whole in memory, and both check the hash when reading.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import tempfile
@@ -17,9 +18,22 @@ from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import IO, Any, Protocol
 
-__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "make_store"]
+__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store"]
 
 CHUNK = 1 << 20
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+
+
+def is_disk_full(e: BaseException) -> bool:
+    """A full disk or quota: an OSError ENOSPC/EDQUOT, or the database saying so (SQLite
+    "database or disk is full", PostgreSQL SQLSTATE 53100 disk_full)."""
+    if isinstance(e, OSError):
+        return e.errno in DISK_FULL_ERRNOS
+    orig = getattr(e, "orig", None)
+    if orig is not None and getattr(orig, "sqlstate", None) == "53100":
+        return True
+    text = str(e).lower()
+    return type(e).__name__ == "OperationalError" and ("disk is full" in text or "no space left" in text)
 
 
 class IntegrityError(RuntimeError):
@@ -74,7 +88,8 @@ class Spool:
 
     def abort(self) -> None:
         if self._file is not None:
-            self._file.close()
+            with contextlib.suppress(OSError):  # a full disk fails the flush of what is buffered
+                self._file.close()
             self._file = None
         self.path.unlink(missing_ok=True)
 

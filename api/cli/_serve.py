@@ -11,11 +11,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from microbake.api.cli._common import fail
+
+if TYPE_CHECKING:
+    from microbake.service.config import Settings
 
 serve_app = typer.Typer()
 
@@ -35,6 +38,21 @@ def _die_with_parent() -> None:
         import ctypes
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def _clean_work(settings: Settings) -> None:
+    """Removes the work folders crashed runs left (none a live job holds); a failure is only
+    reported: the next garbage collection tries again."""
+    from microbake.service.db import Database
+    from microbake.service.gc import clean_work
+
+    try:
+        n = clean_work(Database(settings.database_url), settings.data_dir / "work", settings.stale_after)
+    except Exception as e:
+        typer.echo(f"microbake: work folders not cleaned ({type(e).__name__}: {e})", err=True)
+        return
+    if n:
+        typer.echo(f"microbake: removed {n} work folder(s) of earlier runs", err=True)
 
 
 class Supervisor:
@@ -108,6 +126,7 @@ def serve_cmd(
         app = create_app(settings, open_access=open_access, bind=(host, port))
     except Exception as e:
         fail(f"cannot start: {type(e).__name__}: {e}", code=1)
+    _clean_work(settings)  # folders of runs that crashed before this start
     sup = None
     if settings.embedded_broker and not no_worker:
         env = dict(os.environ, MICROBAKE_DATA_DIR=str(settings.data_dir))
@@ -144,6 +163,7 @@ def worker_cmd(
     except (ValueError, OSError) as e:
         fail(f"configuration: {e}", code=2)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
+    _clean_work(settings)
     import warnings
 
     warnings.filterwarnings("ignore", message=".*superuser privileges.*")
@@ -176,7 +196,7 @@ def gc_cmd(
 
     from microbake.service.config import load_settings
     from microbake.service.db import Database
-    from microbake.service.gc import collect
+    from microbake.service.gc import clean_work, collect
     from microbake.service.store import make_store
 
     try:
@@ -184,6 +204,7 @@ def gc_cmd(
         db = Database(settings.database_url)
         db.migrate()
         report = collect(db, make_store(settings), settings.gc_retention_seconds if retention is None else retention)
+        report["work_folders_removed"] = clean_work(db, settings.data_dir / "work", settings.stale_after)
     except (ValueError, OSError) as e:
         fail(f"gc: {e}", code=2)
     typer.echo(json.dumps(report))

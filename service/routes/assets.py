@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+from collections.abc import AsyncIterator
 from pathlib import Path, PurePosixPath
 from typing import Annotated, Any
 
@@ -14,7 +16,7 @@ from microbake.service.db import Asset as AssetRow
 from microbake.service.db import utcnow
 from microbake.service.problems import ApiError
 from microbake.service.routes._blobs import blob_response, lookup
-from microbake.service.store import Spool, TooLarge, spool
+from microbake.service.store import Spool, TooLarge, is_disk_full, spool
 from microbake.worker.pipeline import media_type_for
 
 router = APIRouter(prefix="/v1/assets", tags=["assets"])
@@ -38,11 +40,47 @@ def clean_filename(name: str) -> str:
     return base
 
 
+async def _body(request: Request, timeout: float) -> AsyncIterator[bytes]:
+    """The request body's chunks, as ``request.stream()``, but a pause longer than ``timeout``
+    seconds between two chunks is a 408 (``Connection: close``): a client trickling its body
+    cannot hold a spool file and a connection for ever."""
+    from starlette.requests import ClientDisconnect
+
+    while True:
+        try:
+            async with asyncio.timeout(timeout):
+                message = await request.receive()
+        except TimeoutError:
+            raise ApiError(
+                408,
+                f"the upload sent nothing for {timeout:g} s (MICROBAKE_UPLOAD_READ_TIMEOUT); "
+                "send the body without pauses",
+                title="Request timeout",
+                headers={"Connection": "close"},
+            ) from None
+        if message["type"] == "http.disconnect":
+            raise ClientDisconnect()
+        if message.get("body"):
+            yield message["body"]
+        if not message.get("more_body", False):
+            return
+
+
+def _disk_full(e: BaseException) -> ApiError:
+    return ApiError(
+        507,
+        f"the server's disk is full ({e}); nothing was stored: free space on the server, then upload again",
+        title="Insufficient storage",
+    )
+
+
 _MAX_PART_HEADERS = 16 * 1024  # bytes of headers per part
 _MAX_FIELDS = 1024 * 1024  # bytes of non-file parts in all
 
 
-async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple[Path, str, int, str | None]:
+async def _multipart_upload(
+    request: Request, folder: Path, limit: int, timeout: float
+) -> tuple[Path, str, int, str | None]:
     """The first file part of a multipart body, streamed straight into a Spool as it arrives
     (python-multipart's push parser): ``(path, sha256, size, filename)``. Nothing is buffered
     whole, and the size limit holds while the body streams, also without a Content-Length."""
@@ -115,7 +153,7 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
         },
     )
     try:
-        async for chunk in request.stream():
+        async for chunk in _body(request, timeout):
             parser.write(chunk)
         parser.finalize()
         if not st["ended"]:
@@ -141,7 +179,10 @@ async def _multipart_upload(request: Request, folder: Path, limit: int) -> tuple
     response_model=Asset,
     responses={
         200: {"model": Asset, "description": "These bytes were stored already"},
+        408: {"description": "The body paused longer than the upload read timeout"},
         413: {"description": "Larger than the configured limit"},
+        503: {"description": "Too many uploads in progress (Retry-After)"},
+        507: {"description": "The server's disk is full; nothing was stored"},
     },
     dependencies=[Depends(require("write"))],
     openapi_extra={
@@ -167,16 +208,35 @@ async def upload_asset(
 ) -> Asset:
     """Stores an upload by its SHA-256, hashing while it streams; the same bytes again
     answer 200 with the first record."""
-    settings, db, store = request.app.state.settings, request.app.state.db, request.app.state.store
+    state = request.app.state
+    settings = state.settings
     limit = settings.max_upload_bytes
     length = request.headers.get("content-length")
     if length and length.isdigit() and int(length) > limit + 1024 * 1024:
         raise ApiError(413, f"the upload is {length} bytes; the limit is {limit} (MICROBAKE_MAX_UPLOAD_BYTES)")
+    # the event loop runs this: a plain counter is exact
+    if getattr(state, "uploads_in_progress", 0) >= settings.max_concurrent_uploads:
+        raise ApiError(
+            503,
+            f"{settings.max_concurrent_uploads} uploads are in progress (MICROBAKE_MAX_CONCURRENT_UPLOADS); "
+            "send it again after Retry-After seconds",
+            headers={"Retry-After": "5"},
+        )
+    state.uploads_in_progress = getattr(state, "uploads_in_progress", 0) + 1
+    try:
+        return await _upload(request, response, filename)
+    finally:
+        state.uploads_in_progress -= 1
+
+
+async def _upload(request: Request, response: Response, filename: str | None) -> Asset:
+    settings, db, store = request.app.state.settings, request.app.state.db, request.app.state.store
+    limit, timeout = settings.max_upload_bytes, settings.upload_read_timeout
     ctype = request.headers.get("content-type", "")
     tmp_dir = settings.data_dir / "tmp"
     try:
         if ctype.startswith("multipart/form-data"):
-            path, sha, size, part_name = await _multipart_upload(request, tmp_dir, limit)
+            path, sha, size, part_name = await _multipart_upload(request, tmp_dir, limit, timeout)
             name = filename or part_name or "upload.bin"
         else:
             if not filename:
@@ -184,9 +244,13 @@ async def upload_asset(
                     422, "a raw upload needs ?filename=NAME (e.g. scene.glb); or send multipart -F file=@..."
                 )
             name = clean_filename(filename)
-            path, sha, size = await spool(request.stream(), tmp_dir, limit)
+            path, sha, size = await spool(_body(request, timeout), tmp_dir, limit)
     except TooLarge as e:
         raise ApiError(413, f"{e} (MICROBAKE_MAX_UPLOAD_BYTES)") from None
+    except OSError as e:  # the spool file is gone already (Spool.abort)
+        if is_disk_full(e):
+            raise _disk_full(e) from None
+        raise
     try:
         name = clean_filename(name)
     except ApiError:
@@ -199,7 +263,12 @@ async def upload_asset(
 
     # the store (S3: network) and the database block: off the event loop, so every other
     # request, /readyz included, goes on meanwhile
-    record, created = await run_in_threadpool(_store_upload, db, store, path, sha, size, name)
+    try:
+        record, created = await run_in_threadpool(_store_upload, db, store, path, sha, size, name)
+    except Exception as e:
+        if is_disk_full(e):
+            raise _disk_full(e) from None
+        raise
     if created:
         response.headers["Location"] = f"/v1/assets/{sha}"
     else:
@@ -208,12 +277,15 @@ async def upload_asset(
 
 
 def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: str) -> tuple[Asset, bool]:
-    """Stores a spooled upload and its record: (record, created)."""
+    """Stores a spooled upload and its record: (record, created). When the record cannot be
+    written (a full disk), a blob this call stored is deleted again: nothing half-stored."""
     from sqlalchemy.exc import IntegrityError as DuplicateRow
 
+    new_blob = False
     try:
         with db.session() as s:
             existing = s.get(AssetRow, sha)
+            new_blob = not store.exists(sha)
             # the same bytes again are stored again: that repairs a record that outlived its
             # blob (disk loss, a blob deleted by hand) and renews the blob's date
             store.put_file(path, sha)
@@ -228,6 +300,16 @@ def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: st
             if first is None:
                 raise
             return _record(first), False
+    except Exception:
+        if new_blob:
+            try:
+                with db.session() as s:
+                    recorded = s.get(AssetRow, sha) is not None
+            except Exception:
+                recorded = False  # no database: no record can name it
+            if not recorded:
+                store.delete(sha)
+        raise
     finally:
         path.unlink(missing_ok=True)
     return _record(row), True

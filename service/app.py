@@ -120,6 +120,7 @@ def create_app(
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
     state.queue_depth, state.metrics = queue_depth, metrics
     install_handlers(app)
+    _install_disk_full_handlers(app)
     if settings.cors_origins:
         from starlette.middleware.cors import CORSMiddleware
 
@@ -138,3 +139,25 @@ def create_app(
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)
     return app
+
+
+def _install_disk_full_handlers(app: FastAPI) -> None:
+    """A full disk (an OSError ENOSPC/EDQUOT, the database saying so) anywhere is a 507
+    problem; any other OSError or database error is the 500 problem, answered here rather
+    than re-raised to the server (which would cut the connection mid-request)."""
+    from fastapi import Request
+    from fastapi.responses import JSONResponse
+    from sqlalchemy.exc import OperationalError
+
+    from microbake.service.problems import problem_response
+    from microbake.service.store import is_disk_full
+
+    async def handler(request: Request, e: Exception) -> JSONResponse:
+        if is_disk_full(e):
+            detail = f"the server's disk is full ({e}); nothing was stored: free space on the server, then try again"
+            return problem_response(507, detail, instance=request.url.path)
+        log.error("%s %s failed", request.method, request.url.path, exc_info=e)
+        return problem_response(500, f"unexpected {type(e).__name__}; see the server log", instance=request.url.path)
+
+    app.add_exception_handler(OSError, handler)
+    app.add_exception_handler(OperationalError, handler)

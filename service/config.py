@@ -48,6 +48,7 @@ class Settings:
     cors_origins: tuple[str, ...] = ()  # origins granted CORS (and writes without a token)
     upload_read_timeout: float = 60.0  # seconds an upload may go without sending a byte (408)
     max_concurrent_uploads: int = 64  # uploads in progress at once; beyond: 503 with Retry-After
+    min_free_bytes: int = 64 << 20  # /readyz is 503 while the data directory's disk has less free
 
     @property
     def embedded_broker(self) -> bool:
@@ -124,4 +125,5 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         cors_origins=_names(get("cors_origins", "")),
         upload_read_timeout=float(get("upload_read_timeout", 60.0)),
         max_concurrent_uploads=int(get("max_concurrent_uploads", 64)),
+        min_free_bytes=int(get("min_free_bytes", 64 << 20)),
     )

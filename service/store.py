@@ -182,8 +182,10 @@ class FileStore:
 
     def ping(self) -> None:
         probe = self.tmp / f"probe-{os.getpid()}"
-        probe.write_bytes(b"ok")
-        probe.unlink()
+        try:
+            probe.write_bytes(b"ok")
+        finally:  # a full disk fails the write after the file exists
+            probe.unlink(missing_ok=True)
 
 
 def _touch(path: Path) -> None:

@@ -1,7 +1,8 @@
-"""GET /healthz, /readyz (DB, store, broker) and /metrics (Prometheus)."""
+"""GET /healthz, /readyz (DB, store, broker, free disk) and /metrics (Prometheus)."""
 
 from __future__ import annotations
 
+import shutil
 from typing import Any
 
 from fastapi import APIRouter, Request, Response
@@ -18,10 +19,12 @@ def healthz() -> dict[str, str]:
 
 @router.get("/readyz", operation_id="readyz", responses={503: {"description": "A dependency is down"}})
 def readyz(request: Request) -> Response:
-    """Database, store and broker answer."""
+    """Database, store and broker answer; the data directory's disk has ``min_free_bytes`` free."""
     state = request.app.state
     checks: dict[str, Any] = {}
-    for name, probe in (("database", state.db.ping), ("store", state.store.ping), ("broker", state.broker_ping)):
+    probes = [("database", state.db.ping), ("store", state.store.ping), ("broker", state.broker_ping)]
+    probes.append(("disk", lambda: _disk(state.settings)))
+    for name, probe in probes:
         try:
             probe()
             checks[name] = "ok"
@@ -37,6 +40,15 @@ def readyz(request: Request) -> Response:
         status_code=503,
         media_type="application/problem+json",
     )
+
+
+def _disk(settings: Any) -> None:
+    free = shutil.disk_usage(settings.data_dir).free
+    if free < settings.min_free_bytes:
+        raise OSError(
+            f"the disk of {settings.data_dir} has {free} bytes free, below MICROBAKE_MIN_FREE_BYTES "
+            f"({settings.min_free_bytes}); uploads and jobs fail with 507 until space is freed"
+        )
 
 
 @router.get("/metrics", operation_id="metrics", response_class=PlainTextResponse)

@@ -10,9 +10,11 @@ import subprocess
 import threading
 import time
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
+import pytest
 
 from .conftest import BIN, Service, wait_until
 
@@ -109,3 +111,114 @@ def test_work_folders_of_crashed_runs_are_removed_at_start_and_by_gc(tmp_path: P
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["work_folders_removed"] == 1
     assert not old2.exists() and young.exists()
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    """A real 2 MiB filesystem (tmpfs; needs root), unmounted afterwards."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def _files_under(d: Path) -> list[Path]:
+    return [p for p in d.rglob("*") if p.is_file()] if d.is_dir() else []
+
+
+def test_a_full_disk_answers_507_stores_nothing_and_readyz_reports_it(tmp_path: Path, small_disk: Path) -> None:
+    import hashlib
+
+    data = small_disk / "data"
+    env = {"MICROBAKE_DATA_DIR": str(data), "MICROBAKE_MIN_FREE_BYTES": str(256 * 1024)}
+    s = Service(tmp_path, env=env)
+    try:
+        with s.client() as c:
+            ready = c.get("/readyz")
+            assert ready.status_code == 200 and ready.json()["checks"]["disk"] == "ok", ready.text
+            big = os.urandom(3 << 20)  # more than the whole disk
+            sha = hashlib.sha256(big).hexdigest()
+            for kw in (
+                {"params": {"filename": "big.bin"}, "content": big},
+                {"files": {"file": ("big.glb", big)}},
+            ):
+                r = c.post("/v1/assets", **kw)
+                assert r.status_code == 507 and r.headers["content-type"] == PROBLEM, r.text
+                assert "disk is full" in r.json()["detail"]
+                # nothing half-written: no spool file, no blob, no record
+                assert _files_under(data / "tmp") == [] and _files_under(data / "blobs") == []
+                assert c.get(f"/v1/assets/{sha}").status_code == 404
+            # the disk filled by something else: /readyz says so, uploads are 507
+            filler = data / "filler"
+            with open(filler, "wb") as f:
+                try:
+                    while True:
+                        f.write(b"\0" * 65536)
+                        f.flush()
+                except OSError:
+                    pass
+            ready = c.get("/readyz")
+            assert ready.status_code == 503 and ready.headers["content-type"] == PROBLEM, ready.text
+            assert "MICROBAKE_MIN_FREE_BYTES" in ready.json()["checks"]["disk"]
+            assert "disk" in ready.json()["detail"]
+            small = os.urandom(200_000)
+            r = c.post("/v1/assets", params={"filename": "small.bin"}, content=small)
+            assert r.status_code == 507 and r.headers["content-type"] == PROBLEM, r.text
+            assert _files_under(data / "tmp") == [] and _files_under(data / "blobs") == []
+            filler.unlink()
+            assert c.get("/readyz").status_code == 200
+            r = c.post("/v1/assets", params={"filename": "small.bin"}, content=small)
+            assert r.status_code == 201, r.text
+    finally:
+        s.stop()
+
+
+def _raw_post(port: int, headers: str, total: int) -> tuple[bytes, list]:  # type: ignore[type-arg]
+    """Sends a POST with a ``total``-byte body from a thread while reading the answer."""
+    import socket
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=60)
+    head = f"POST /v1/assets?filename=a.bin HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Length: {total}\r\n"
+    sock.sendall((head + headers + "\r\n").encode())
+    errors: list = []  # type: ignore[type-arg]
+
+    def send() -> None:
+        sent, chunk = 0, b"x" * 65536
+        try:
+            while sent < total:
+                sock.sendall(chunk)
+                sent += len(chunk)
+        except OSError as e:
+            errors.append(e)
+
+    t = threading.Thread(target=send)
+    t.start()
+    got = b""
+    try:
+        while not (b"\r\n\r\n" in got and got.rstrip().endswith(b"}")):
+            b = sock.recv(65536)
+            if not b:
+                break
+            got += b
+    finally:
+        t.join(60)
+        sock.close()
+    return got, errors
+
+
+def test_errors_before_the_body_is_read_are_answered_not_reset(tmp_path: Path) -> None:
+    s = Service(tmp_path, env={"MICROBAKE_MAX_UPLOAD_BYTES": "1000", "MICROBAKE_TOKENS": "write:w"})
+    try:
+        for headers, status in (("Authorization: Bearer w\r\n", 413), ("", 401)):
+            got, _ = _raw_post(s.port, headers, 32 << 20)
+            head, _, body = got.partition(b"\r\n\r\n")
+            assert head.startswith(f"HTTP/1.1 {status} ".encode()), got[:300]
+            assert b"application/problem+json" in head.lower()
+            assert json.loads(body)["status"] == status
+    finally:
+        s.stop()

@@ -32,12 +32,19 @@ def _loopback(host: str) -> bool:
         return False
 
 
-def _die_with_parent() -> None:
-    """Linux: the worker gets SIGTERM when the serving process dies, however it dies."""
+SUPERVISOR_PID = "MICROBAKE_SUPERVISOR_PID"
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: this (worker) process gets SIGTERM when the serving process dies, however it
+    dies. Set by the worker itself after exec: a ``preexec_fn`` in the multi-threaded
+    serving process could deadlock the child before exec."""
     if sys.platform.startswith("linux"):
         import ctypes
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the prctl: nobody would signal us
+        raise SystemExit(0)
 
 
 def _clean_work(settings: Settings) -> None:
@@ -56,34 +63,58 @@ def _clean_work(settings: Settings) -> None:
 
 
 class Supervisor:
-    """Keeps one worker process running (restarted when it exits) until stopped."""
+    """Keeps one worker process running until stopped: whatever way it exits (a crash, a
+    kill, exit 0, SIGTERM), it is started again after a capped exponential backoff (0.5 s
+    doubling to 10 s, back to 0.5 s once a worker has lived ``HEALTHY`` seconds)."""
+
+    HEALTHY = 30.0
+    MIN_DELAY, MAX_DELAY = 0.5, 10.0
 
     def __init__(self, cmd: list[str], env: dict[str, str]) -> None:
-        self.cmd, self.env = cmd, env
+        self.cmd, self.env = cmd, dict(env, **{SUPERVISOR_PID: str(os.getpid())})
         self.proc: subprocess.Popen[bytes] | None = None
+        self.lock = threading.Lock()  # a stop() never misses a worker being started
         self.stopping = threading.Event()
+        self.restarts = 0
+        self.last_exit: int | None = None
         self.thread = threading.Thread(target=self._loop, name="worker-supervisor", daemon=True)
 
     def start(self) -> None:
         self.thread.start()
 
     def _loop(self) -> None:
-        delay = 0.5
-        while not self.stopping.is_set():
-            started = time.monotonic()
-            self.proc = subprocess.Popen(self.cmd, env=self.env, preexec_fn=_die_with_parent)
-            code = self.proc.wait()
-            # a worker asked to stop (SIGTERM/SIGINT, e.g. to the whole process group) is not
-            # restarted; a crash or a kill is
-            if self.stopping.is_set() or code in (0, -signal.SIGTERM, -signal.SIGINT):
+        delay = self.MIN_DELAY
+        while True:
+            with self.lock:
+                if self.stopping.is_set():
+                    return
+                started = time.monotonic()
+                try:
+                    self.proc = subprocess.Popen(self.cmd, env=self.env)
+                except OSError as e:
+                    typer.echo(f"microbake: cannot start the worker ({e})", err=True)
+                    self.proc = None
+            code = self.proc.wait() if self.proc is not None else None
+            self.last_exit = code
+            if self.stopping.is_set():
                 return
-            typer.echo(f"microbake: worker exited ({code}); restarting", err=True)
-            delay = 0.5 if time.monotonic() - started > 30 else min(10.0, delay * 2)
+            if time.monotonic() - started > self.HEALTHY:
+                delay = self.MIN_DELAY
+            typer.echo(f"microbake: worker exited ({code}); restarting in {delay:g} s", err=True)
             self.stopping.wait(delay)
+            delay = min(self.MAX_DELAY, delay * 2)
+            self.restarts += 1
+
+    def status(self) -> dict[str, object]:
+        """For /readyz: the worker process's pid, whether it runs, restarts so far."""
+        p = self.proc
+        alive = p is not None and p.poll() is None
+        return {"pid": p.pid if p else None, "alive": alive, "restarts": self.restarts, "last_exit": self.last_exit}
 
     def stop(self) -> None:
-        self.stopping.set()
-        p = self.proc
+        with self.lock:
+            self.stopping.set()
+            p = self.proc
         if p and p.poll() is None:
             p.send_signal(signal.SIGTERM)
             try:
@@ -131,6 +162,7 @@ def serve_cmd(
     if settings.embedded_broker and not no_worker:
         env = dict(os.environ, MICROBAKE_DATA_DIR=str(settings.data_dir))
         sup = Supervisor([sys.executable, "-m", "microbake.api.cli", "worker"], env)
+        app.state.worker_status = sup.status  # /readyz reports the process
         sup.start()
     url = f"http://{host if ':' not in host else f'[{host}]'}:{port}"
     typer.echo(f"Microbake {'(embedded worker) ' if sup else ''}serving on {url}  (data: {settings.data_dir})")
@@ -162,6 +194,8 @@ def worker_cmd(
         settings = load_settings()
     except (ValueError, OSError) as e:
         fail(f"configuration: {e}", code=2)
+    if os.environ.get(SUPERVISOR_PID):  # started by `microbake serve`
+        _die_with_parent(int(os.environ[SUPERVISOR_PID]))
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     _clean_work(settings)
     import warnings

@@ -171,7 +171,7 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
     with svc.client() as c:
         assert c.get("/healthz").json() == {"status": "ok"}
         ready = c.get("/readyz").json()
-        assert ready["checks"] == {"database": "ok", "store": "ok", "broker": "ok", "disk": "ok"}
+        assert ready["checks"] == {"database": "ok", "store": "ok", "broker": "ok", "disk": "ok", "worker": "ok"}
         m = c.get("/metrics").text
         assert 'microbake_jobs{state="succeeded"}' in m and "microbake_queue_depth" in m
         values = {

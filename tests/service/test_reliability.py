@@ -222,3 +222,85 @@ def test_errors_before_the_body_is_read_are_answered_not_reset(tmp_path: Path) -
             assert json.loads(body)["status"] == status
     finally:
         s.stop()
+
+
+def _bary_inputs(c: httpx.Client, tmp: Path, first: int, n: int) -> list[str]:
+    """``n`` distinct small .bary uploads (distinct bytes: no job is answered from a cache)."""
+    from tests.dmm_fixtures import displacement_bary
+
+    from .conftest import upload
+
+    shas = []
+    for w in range(first, first + n):
+        f = tmp / f"b{w}.bary"
+        f.write_bytes(displacement_bary(w=w, h=1, level=1)[0])
+        shas.append(upload(c, f)["sha256"])
+    return shas
+
+
+def _submit(c: httpx.Client, shas: list[str]) -> list[str]:
+    ids = []
+    for sha in shas:
+        r = c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}, "params": {"strict": False}})
+        assert r.status_code == 202, r.text
+        ids.append(r.json()["id"])
+    return ids
+
+
+def _worker(c: httpx.Client) -> dict:  # type: ignore[type-arg]
+    return dict(c.get("/readyz").json()["worker"])
+
+
+def test_the_worker_is_restarted_every_time_it_is_killed(tmp_path: Path) -> None:
+    """SIGKILL of the embedded worker process three times within ten seconds, jobs streaming
+    in: it is restarted each time, every job succeeds, /readyz is 200 again."""
+    import signal
+
+    from .conftest import wait_job
+
+    s = Service(tmp_path, env={"MICROBAKE_MAX_ATTEMPTS": "10"})  # the kills must not use a job's attempts up
+    try:
+        with s.client() as c:
+            shas = _bary_inputs(c, tmp_path, 2, 24)
+            ids = _submit(c, shas[:6])
+            pid = wait_until(lambda: (w := _worker(c))["alive"] and w["pid"], what="the worker running")
+            for k in range(3):
+                os.kill(pid, signal.SIGKILL)
+                pid = wait_until(
+                    lambda old=pid: (w := _worker(c))["alive"] and w["pid"] != old and w["pid"],
+                    what=f"the worker restarted after kill {k + 1}",
+                )
+                ids += _submit(c, shas[6 + 6 * k : 12 + 6 * k])  # the stream goes on
+            assert _worker(c)["restarts"] >= 3
+            for job_id in ids:
+                done = wait_job(c, job_id, timeout=240)
+                assert done["status"] == "succeeded", done
+            wait_until(lambda: c.get("/readyz").status_code == 200, what="/readyz 200")
+    finally:
+        s.stop()
+
+
+def test_readyz_reports_a_worker_that_consumes_nothing(tmp_path: Path) -> None:
+    import signal
+
+    from .conftest import wait_job
+
+    s = Service(tmp_path)  # stale_after 4 s (conftest)
+    try:
+        with s.client() as c:
+            shas = _bary_inputs(c, tmp_path, 40, 2)
+            pid = wait_until(lambda: (w := _worker(c))["alive"] and w["pid"], what="the worker running")
+            assert _submit(c, shas[:1]) and wait_job(c, _submit(c, shas[1:])[0])["status"] == "succeeded"
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                ids = _submit(c, _bary_inputs(c, tmp_path, 50, 2))
+                r = wait_until(lambda: (r := c.get("/readyz")).status_code == 503 and r, timeout=60, what="/readyz 503")
+                assert r.headers["content-type"] == PROBLEM
+                assert "consumes nothing" in r.json()["checks"]["worker"] and str(pid) in r.json()["detail"]
+            finally:
+                os.kill(pid, signal.SIGCONT)
+            for job_id in ids:
+                assert wait_job(c, job_id)["status"] == "succeeded"
+            wait_until(lambda: c.get("/readyz").status_code == 200, what="/readyz 200 again")
+    finally:
+        s.stop()

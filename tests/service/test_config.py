@@ -53,6 +53,7 @@ def test_gc_command(tmp_path: Path) -> None:
         "jobs_removed": 0,
         "assets_removed": 0,
         "blobs_removed": 1,
+        "work_folders_removed": 0,
     }
 
 

@@ -3,8 +3,12 @@
 Enough of the format for micromap tools: read any accessor (byteStride, normalized,
 sparse), append binary data to a document, and save it either as .gltf (the new data in a
 ``<name>.bin`` beside it, the input's external files copied along when the folder changes)
-or as one self-contained .glb (every buffer and image packed into the BIN chunk). Nothing
-in the input JSON is dropped.
+or as one self-contained .glb (every buffer and every image a texture uses packed into the
+BIN chunk). Nothing else in the input JSON is dropped.
+
+External files are read only from inside the document's folder (see :func:`resolve_uri`):
+an input is untrusted, and whatever it names is packed into the output that goes back to
+its sender.
 """
 
 from __future__ import annotations
@@ -17,23 +21,63 @@ import json
 import os
 import secrets
 import shutil
+import stat
 import struct
 import urllib.parse
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes"]
+from microbake.errors import InputError
+
+__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes", "resolve_uri"]
 
 COMPONENT_DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5124: "<i4", 5125: "<u4", 5126: "<f4"}
 _COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
 
 
-class GltfError(ValueError):
+class GltfError(InputError):
     """A glTF document that cannot be read or written as asked."""
+
+
+def resolve_uri(base: Path | None, uri: Any, name: str) -> Path:
+    """The regular file a relative ``uri`` (percent-decoded) names inside the folder ``base``.
+
+    Refused with :class:`GltfError`, naming the uri: any scheme (``file:``, ``http:``; a
+    ``data:`` URI is not a file and never reaches here), an absolute path, a ``..`` part,
+    a path that leaves ``base`` once symlinks are followed, and anything that is not a
+    regular file (a device such as ``/dev/zero``, a FIFO, a folder). An input is untrusted:
+    without this, ``../../proc/self/environ`` is read from the server's disk and shipped
+    back inside the output.
+    """
+    if not isinstance(uri, str) or not uri:
+        raise GltfError(f"{name}: a uri must be a non-empty string, not {uri!r}")
+    try:
+        scheme = urllib.parse.urlsplit(uri).scheme
+    except ValueError:
+        scheme = "?"
+    if scheme:
+        raise GltfError(f"{name}: uri {uri!r} is refused: only relative paths inside the asset's folder and data: URIs")
+    rel = urllib.parse.unquote(uri)
+    parts = PurePosixPath(rel).parts
+    if rel.startswith("/") or "\0" in rel or ".." in parts or not parts:
+        raise GltfError(f"{name}: uri {uri!r} is refused: it must be a relative path inside the asset's folder")
+    if base is None:
+        raise GltfError(f"{name}: external file {uri!r} but no folder to find it in")
+    root = os.path.realpath(base)
+    real = os.path.realpath(os.path.join(root, rel))
+    if not real.startswith(root.rstrip(os.sep) + os.sep):
+        raise GltfError(f"{name}: uri {uri!r} is refused: it leaves the asset's folder (through a symlink)")
+    try:
+        mode = os.stat(real).st_mode
+    except OSError as e:
+        raise GltfError(f"{name}: cannot read {uri!r}: {e.strerror}") from None
+    if not stat.S_ISREG(mode):
+        raise GltfError(f"{name}: uri {uri!r} is refused: not a regular file")
+    return Path(real)
 
 
 @dataclasses.dataclass
@@ -53,11 +97,12 @@ class Document:
                 return base64.b64decode(uri.split(",", 1)[1])
             except (IndexError, ValueError) as e:
                 raise GltfError(f"{self.name}: a data: URI is not base64 ({e})") from None
-        if self.base is None:
-            raise GltfError(f"{self.name}: external file {uri!r} but no folder to find it in")
-        p = self.base / urllib.parse.unquote(uri)
+        p = resolve_uri(self.base, uri, self.name)
         try:
-            return p.read_bytes()
+            with open(p, "rb") as f:
+                if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # swapped since resolve_uri looked
+                    raise GltfError(f"{self.name}: uri {uri!r} is refused: not a regular file")
+                return f.read()
         except OSError as e:
             raise GltfError(f"{self.name}: cannot read {uri!r}: {e.strerror}") from None
 
@@ -115,10 +160,9 @@ class Document:
         """The file image ``index`` names by a relative URI, if it is one on disk."""
         im = self.json.get("images", [])[index] if 0 <= index < len(self.json.get("images", [])) else {}
         uri = im.get("uri", "")
-        if not uri or uri.startswith("data:") or self.base is None:
+        if not uri or not isinstance(uri, str) or uri.startswith("data:") or self.base is None:
             return None
-        p = self.base / urllib.parse.unquote(uri)
-        return p if p.is_file() else None
+        return resolve_uri(self.base, uri, self.name)
 
     def image(self, index: int) -> tuple[bytes, str, str]:
         """(bytes, file suffix, name) of image ``index``."""
@@ -193,22 +237,44 @@ class Document:
                     del b["extras"]
                 atomic_write(p.parent / name, bytes(self.buffers[i]))
                 written.append(p.parent / name)
-        for item in doc.get("buffers", []) + doc.get("images", []):
+        originals = [b for b in self.json.get("buffers", []) if "uri" in b and not b.get("extras", {}).get("microbake")]
+        for item in originals + self.json.get("images", []):
             uri = item.get("uri")
             if not uri or uri.startswith("data:") or self.base is None:
                 continue
-            src = self.base / urllib.parse.unquote(uri)
+            src = resolve_uri(self.base, uri, self.name)  # also keeps dst inside p.parent
             dst = p.parent / urllib.parse.unquote(uri)
-            if src.resolve() != dst.resolve() and src.is_file() and not any(dst == w for w in written):
+            if src.resolve() != dst.resolve() and not any(dst == w for w in written):
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(src, dst)
                 written.append(dst)
         atomic_write(p, json.dumps(doc, indent=2).encode())
         return [p, *written]
 
+    def used_images(self) -> list[int]:
+        """The images some texture names (``source``, or an extension's, e.g. EXT_texture_webp)."""
+        n = len(self.json.get("images", []))
+        used = set()
+        for t in self.json.get("textures", []):
+            for ref in [t, *t.get("extensions", {}).values()]:
+                if isinstance(ref, dict) and isinstance(ref.get("source"), int) and 0 <= ref["source"] < n:
+                    used.add(ref["source"])
+        return sorted(used)
+
     def to_glb(self) -> bytes:
-        """One self-contained binary glTF: every buffer and external image in the BIN chunk."""
+        """One self-contained binary glTF: every buffer, and every image a texture uses, in the
+        BIN chunk. Images no texture names are dropped (the textures renumbered)."""
         doc = copy.deepcopy(self.json)
+        used = self.used_images()
+        if "images" in doc and len(used) != len(doc["images"]):
+            new = {old: k for k, old in enumerate(used)}
+            for t in doc.get("textures", []):
+                for ref in [t, *t.get("extensions", {}).values()]:
+                    if isinstance(ref, dict) and isinstance(ref.get("source"), int) and ref["source"] in new:
+                        ref["source"] = new[ref["source"]]
+            doc["images"] = [doc["images"][old] for old in used]
+            if not doc["images"]:
+                del doc["images"]
         bin_ = bytearray()
         starts = []
         for i in range(len(self.buffers)):
@@ -218,7 +284,7 @@ class Document:
         for v in doc.get("bufferViews", []):
             v["byteOffset"] = starts[v["buffer"]] + v.get("byteOffset", 0)
             v["buffer"] = 0
-        for k, im in enumerate(doc.get("images", [])):
+        for k, im in zip(used, doc.get("images", []), strict=True):
             if "uri" in im:
                 data, suffix, _ = self.image(k)
                 bin_ += bytes(-len(bin_) % 8)
@@ -307,13 +373,24 @@ def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None) -> 
                 doc.buffers.append(bytearray(bin_))
             else:
                 raise GltfError(f"{name}: buffer {i} has no uri and is not the GLB's BIN chunk")
+        _check_image_uris(doc)
         return doc
     doc = Document(_parse_json(data, name), [], base, name)
     for i, b in enumerate(doc.json.get("buffers", [])):
         if "uri" not in b:
             raise GltfError(f"{name}: buffer {i} has no uri (only a .glb may have one)")
         doc.buffers.append(bytearray(doc._resolve(b["uri"])))
+    _check_image_uris(doc)
     return doc
+
+
+def _check_image_uris(doc: Document) -> None:
+    """Every external image resolves inside the folder, used or not: a refused uri is named
+    when the document is read, not when (or whether) a later step reads that image."""
+    for im in doc.json.get("images", []):
+        uri = im.get("uri") if isinstance(im, dict) else None
+        if uri is not None and not (isinstance(uri, str) and uri.startswith("data:")):
+            resolve_uri(doc.base, uri, doc.name)
 
 
 def _parse_json(data: bytes, name: str) -> dict[str, Any]:
@@ -326,10 +403,16 @@ def _parse_json(data: bytes, name: str) -> dict[str, Any]:
     return js
 
 
-def load(path: str | os.PathLike[str]) -> Document:
+def load(path: str | os.PathLike[str], *, name: str | None = None) -> Document:
+    """A .gltf / .glb file; its external files are read from its folder only (``resolve_uri``).
+    ``name``: what messages call it (default: the path)."""
     p = Path(path)
+    label = str(p) if name is None else name
     try:
-        data = p.read_bytes()
+        if not stat.S_ISREG(os.stat(p).st_mode):  # before open: opening a FIFO blocks
+            raise GltfError(f"cannot read {label}: not a regular file")
+        with open(p, "rb") as f:
+            data = f.read()
     except OSError as e:
-        raise GltfError(f"cannot read {p}: {e.strerror}") from None
-    return load_bytes(data, name=str(p), base=p.parent)
+        raise GltfError(f"cannot read {label}: {e.strerror}") from None
+    return load_bytes(data, name=label, base=p.parent)

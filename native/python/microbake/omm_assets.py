@@ -6,7 +6,9 @@ times baseColorFactor's alpha, through the TEXCOORD set the texture names (or it
 KHR_texture_transform override), with the transform applied, the sampler's wrap modes and
 filter, and the material's alphaCutoff (default 0.5) compared with glTF's ">=". v = 0 is
 the image's top row. OBJ: v = 0 is the bottom row (OBJ's convention), so v is flipped;
-the texture comes separately; defaults are cutoff 0.5 and ">".
+the texture comes separately (``mtllib`` is never followed, so an OBJ names no file we
+read); defaults are cutoff 0.5 and ">". A glTF's uris resolve inside its folder only
+(:func:`microbake.gltf.resolve_uri`).
 
 Outputs: the input glTF with ``EXT_mesh_opacity_micromap`` added (.gltf or .glb), a
 ``.bary`` (one group per baked primitive), the raw API arrays, a PNG preview, stats.

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from microbake import bary, dispc1, dmm, gltf, grid, images, omm, omm_assets
+from microbake import bary, cancel, dispc1, dmm, errors, gltf, grid, images, omm, omm_assets
 
 BARY = {
     "GROUP_DTYPE",
@@ -89,7 +89,15 @@ def test_omm_public_api() -> None:
 
 
 def test_asset_modules_public_api() -> None:
-    assert set(gltf.__all__) == {"COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes"}
+    assert set(gltf.__all__) == {
+        "COMPONENT_DTYPES",
+        "Document",
+        "GltfError",
+        "atomic_write",
+        "load",
+        "load_bytes",
+        "resolve_uri",
+    }
     assert set(images.__all__) == {"Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"}
     assert set(omm_assets.__all__) == {
         "EXTENSION", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview", "write_raw",
@@ -115,3 +123,18 @@ def test_namespaced_import_names() -> None:
     import microbake.api.models as models
 
     assert {"Asset", "Job", "JobCreate", "JobList", "Problem", "normalise_params"} <= set(models.__all__)
+
+
+def test_errors_and_cancel_public_api() -> None:
+    assert set(errors.__all__) == {"Canceled", "InputError", "MicrobakeError"}
+    assert set(cancel.__all__) == {"CancelToken", "Canceled"}
+
+
+def test_one_exception_root_every_reader_raises_an_input_error() -> None:
+    from microbake.worker.pipeline import JobInputError
+
+    for cls in (bary.BaryError, gltf.GltfError, images.ImageError, omm.OmmError, dmm.DmmError, dispc1.DispC1Error):
+        assert issubclass(cls, errors.InputError) and issubclass(cls, ValueError), cls
+    assert issubclass(JobInputError, errors.InputError)
+    assert issubclass(errors.InputError, errors.MicrobakeError) and issubclass(errors.Canceled, errors.MicrobakeError)
+    assert cancel.Canceled is errors.Canceled

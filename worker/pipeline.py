@@ -3,8 +3,9 @@
 Each job kind is one function taking the job's input files (already fetched into a work
 folder), its normalised params and a progress callback, and returning the outputs (name,
 bytes, media type, per-artifact stats and validation) plus the job's stats and validation.
-Bad input raises :class:`JobInputError` (the job fails with that message); anything else is
-a bug or a transient fault and is left to the caller.
+Bad input raises :class:`JobInputError`, an :class:`~microbake.errors.InputError` (the job
+fails with that message); anything else is a bug or a transient fault and is left to the
+caller.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
+from microbake import __version__, bary, dmm, images, omm, omm_assets
+from microbake.errors import InputError
 
 __all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
 
@@ -50,7 +52,7 @@ def media_type_for(filename: str) -> str:
     return _MEDIA.get(PurePosixPath(filename).suffix.lower(), "application/octet-stream")
 
 
-class JobInputError(ValueError):
+class JobInputError(InputError):
     """The job's inputs or params cannot be baked; the message says why."""
 
 
@@ -147,7 +149,7 @@ def _omm(
             threads=params.get("_threads", 1),
             progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
         )
-    except (omm.OmmError, gltf.GltfError, images.ImageError) as e:
+    except InputError as e:  # every reader's error (OmmError, GltfError, ImageError...)
         raise JobInputError(str(e)) from None
     bake_seconds = time.perf_counter() - t0
     if not asset.primitives:
@@ -193,7 +195,7 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
         files["mesh"].rename(mesh_path)  # the reader goes by the suffix
         try:
             mesh = dmm.read_mesh_triangles(str(mesh_path))
-        except (OSError, ValueError, IndexError) as e:
+        except InputError as e:
             raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
     progress(0.1, "compressing")
     t0 = time.perf_counter()
@@ -209,7 +211,7 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
             mips=params.get("mips", False),
             threads=params.get("_threads", 1),
         )
-    except (dmm.DmmError, ValueError) as e:
+    except ValueError as e:  # InputError (DmmError, BaryError, DispC1Error) or a native ValueError
         raise JobInputError(f"{names['bary']}: {e}") from None
     seconds = time.perf_counter() - t0
     validation = _validation(out)
@@ -233,7 +235,7 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
         files["mesh"].rename(mesh_path)
         try:
             mesh_triangles = len(dmm.read_mesh_triangles(str(mesh_path)))
-        except (OSError, ValueError, IndexError) as e:
+        except InputError as e:
             raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
         bary_triangles: int | None = None
         if v["valid"]:

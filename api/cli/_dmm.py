@@ -11,6 +11,7 @@ import typer
 
 from microbake import dispc1, dmm
 from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, read_input, write_output
+from microbake.errors import InputError
 
 dmm_app = typer.Typer(help="Compress and decompress displacement micromaps (DispC1).", no_args_is_help=True)
 
@@ -56,7 +57,7 @@ def compress_cmd(
             topo = dmm.read_mesh_triangles(str(mesh))
         except OSError as e:
             fail(f"cannot read {mesh}: {e.strerror or e}", code=EXIT_UNREADABLE)
-        except (ValueError, IndexError) as e:
+        except InputError as e:
             fail(f"{mesh}: not a usable mesh ({e})", code=EXIT_INVALID)
     mode: Literal["reference", "optimized"] = "reference" if strategy == "reference" else "optimized"
     try:

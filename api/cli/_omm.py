@@ -11,6 +11,7 @@ import typer
 
 from microbake import gltf, images, omm, omm_assets
 from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, write_output
+from microbake.errors import InputError
 
 omm_app = typer.Typer(help="Bake opacity micromaps (OMM).", no_args_is_help=True)
 
@@ -110,7 +111,7 @@ def bake_cmd(
         fail(str(e), code=EXIT_UNREADABLE)
     except gltf.GltfError as e:
         fail(str(e), code=EXIT_INVALID)
-    except omm.OmmError as e:
+    except InputError as e:  # OmmError and any other reader's
         fail(str(e), code=EXIT_INVALID)
     except OSError as e:
         fail(f"cannot read {mesh}: {e.strerror or e}", code=EXIT_UNREADABLE)

@@ -34,3 +34,10 @@ def test_an_unused_image_outside_the_folder_is_refused_not_packed(tmp_path: Path
     r = run("omm", "bake", str(path), "--level", "2", "-o", str(out))
     assert r.returncode == 1 and "'../secret.bin'" in _one_error(r.stderr)
     assert not out.exists() or SECRET not in out.read_bytes()
+
+
+def test_a_missing_material_is_one_line_and_exit_1(tmp_path: Path) -> None:
+    path = quad_gltf(tmp_path / "asset")
+    path.write_text(path.read_text().replace('"material": 0', '"material": 5'))
+    r = run("omm", "bake", str(path), "--level", "2")
+    assert r.returncode == 1 and "material 5 names no material" in _one_error(r.stderr)

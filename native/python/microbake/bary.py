@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import _native
+from microbake.errors import InputError
 
 __all__ = [
     "GROUP_DTYPE",
@@ -203,7 +204,7 @@ class Problem:
         return f"{self.severity}: {self.code}: {self.message}"
 
 
-class BaryError(ValueError):
+class BaryError(InputError):
     """A ``.bary`` file that cannot be used; ``problems`` lists every reason."""
 
     def __init__(self, message: str, problems: Iterable[Problem] = ()) -> None:

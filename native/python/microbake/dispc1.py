@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from microbake import _native, _threads
 from microbake.cancel import CancelToken
-from microbake.errors import Canceled
+from microbake.errors import Canceled, InputError
 
 __all__ = [
     "BlockFormat",
@@ -56,7 +56,7 @@ class BlockFormat(enum.IntEnum):
 _FORMAT_NAMES = {"lvl3": BlockFormat.LVL3_PACK512, "lvl4": BlockFormat.LVL4_PACK1024, "lvl5": BlockFormat.LVL5_PACK1024}
 
 
-class DispC1Error(ValueError):
+class DispC1Error(InputError):
     """Input the codec cannot take (levels, sizes, neighbours more than one level apart)."""
 
 

@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from microbake import bary, dispc1, grid
 from microbake.cancel import CancelToken
+from microbake.errors import InputError
 
 __all__ = [
     "MIP_LEVEL",
@@ -58,7 +59,7 @@ _CARRIED = (  # mesh properties copied as they are
 )
 
 
-class DmmError(ValueError):
+class DmmError(InputError):
     """The input cannot be compressed or decompressed; the message says why."""
 
 
@@ -77,14 +78,19 @@ def read_obj_triangles(path: str) -> npt.NDArray[np.uint32]:
     tris: list[tuple[int, int, int]] = []
     count = 0
     with open(path, encoding="utf-8", errors="replace") as f:
-        for line in f:
+        for lineno, line in enumerate(f, 1):
             if line.startswith("v "):
                 count += 1
             elif line.startswith("f "):
                 ids = []
                 for tok in line.split()[1:]:
-                    i = int(tok.split("/")[0])
+                    try:
+                        i = int(tok.split("/")[0])
+                    except ValueError:
+                        raise DmmError(f"{path}:{lineno}: {tok!r} is not a vertex index") from None
                     ids.append(i - 1 if i > 0 else count + i)
+                    if not 0 <= ids[-1] < 2**32:  # (positive ids may come before, or without, v lines)
+                        raise DmmError(f"{path}:{lineno}: face index {i} names no vertex")
                 tris += [(ids[0], ids[k], ids[k + 1]) for k in range(1, len(ids) - 1)]
     if not tris:
         raise DmmError(f"{path}: no faces")
@@ -112,9 +118,11 @@ def read_mesh_triangles(path: str) -> npt.NDArray[np.uint32]:
         for prim in m.get("primitives", []):
             if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}):
                 continue
-            pos = np.asarray(doc.accessor(prim["attributes"]["POSITION"]), np.float32).reshape(-1, 3)
+            pos = np.asarray(doc.accessor(prim["attributes"]["POSITION"], "VEC3"), np.float32).reshape(-1, 3)
             if "indices" in prim:
-                idx = np.asarray(doc.accessor(prim["indices"]), np.int64).reshape(-1)
+                idx = np.asarray(doc.accessor(prim["indices"], "SCALAR"), np.int64).reshape(-1)
+                if idx.size and (idx.min() < 0 or idx.max() >= len(pos)):
+                    raise DmmError(f"{path}: an index of accessor {prim['indices']} is past the {len(pos)} vertices")
             else:
                 idx = np.arange(len(pos), dtype=np.int64)
             tris.append(idx[: len(idx) // 3 * 3].reshape(-1, 3) + base)

@@ -18,6 +18,7 @@ import contextlib
 import copy
 import dataclasses
 import json
+import math
 import os
 import secrets
 import shutil
@@ -89,6 +90,8 @@ class Document:
     buffers: list[bytearray]
     base: Path | None
     name: str
+    max_bytes: int = 1 << 30  # what reading may produce: files, data: URIs, one accessor's array
+    limit_hint: str = ""  # appended to a limit's message: the setting that raises it
 
     # ---- reading ---------------------------------------------------------------------
     def _resolve(self, uri: str) -> bytes:
@@ -117,22 +120,32 @@ class Document:
             raise GltfError(f"{self.name}: bufferView {index} runs past the end of buffer {v['buffer']}")
         return bytes(buf[start : start + length])
 
-    def accessor(self, index: int) -> npt.NDArray[Any]:
-        """(count,) for SCALAR, else (count, components); normalized integers become floats."""
+    def accessor(self, index: int, type_: str | None = None) -> npt.NDArray[Any]:
+        """(count,) for SCALAR, else (count, components); normalized integers become floats.
+        ``type_`` (e.g. "VEC2"): the type the caller needs; another is a :class:`GltfError`."""
         accs = self.json.get("accessors", [])
         if not 0 <= index < len(accs):
             raise GltfError(f"{self.name}: accessor {index} does not exist")
         a = accs[index]
+        if type_ is not None and a["type"] != type_:
+            raise GltfError(f"{self.name}: accessor {index} is {a['type']}, {type_} is needed here")
         dtype = np.dtype(COMPONENT_DTYPES[a["componentType"]])
         n, count = _COMPONENTS[a["type"]], a["count"]
-        out = np.zeros((count, n), dtype)
+        # every size is checked before anything is allocated: a count of 2^31 is an answer, not an allocation
+        if count * n * dtype.itemsize > self.max_bytes:
+            raise GltfError(
+                f"{self.name}: accessor {index} holds {count * n * dtype.itemsize} bytes, more than the limit of"
+                f" {self.max_bytes} bytes{self.limit_hint}"
+            )
         if "bufferView" in a:
             v = self.json["bufferViews"][a["bufferView"]]
-            data = self.buffer_view(a["bufferView"])
             stride = v.get("byteStride") or dtype.itemsize * n
             off = a.get("byteOffset", 0)
-            if count and off + stride * (count - 1) + dtype.itemsize * n > len(data):
+            if count and off + stride * (count - 1) + dtype.itemsize * n > v["byteLength"]:
                 raise GltfError(f"{self.name}: accessor {index} runs past its bufferView")
+            data = self.buffer_view(a["bufferView"])
+        out = np.zeros((count, n), dtype)
+        if "bufferView" in a:
             raw = np.frombuffer(data, np.uint8)
             rows = raw[off : off + stride * (count - 1) + dtype.itemsize * n] if count else raw[:0]
             if count:
@@ -146,11 +159,16 @@ class Document:
             s = a["sparse"]
             idx_dtype = np.dtype(COMPONENT_DTYPES[s["indices"]["componentType"]])
             iv = self.buffer_view(s["indices"]["bufferView"])
-            ids = np.frombuffer(iv, idx_dtype, s["count"], s["indices"].get("byteOffset", 0))
             vv = self.buffer_view(s["values"]["bufferView"])
-            vals = np.frombuffer(vv, dtype, s["count"] * n, s["values"].get("byteOffset", 0)).reshape(-1, n)
+            k, ioff, voff = s["count"], s["indices"].get("byteOffset", 0), s["values"].get("byteOffset", 0)
+            if ioff + k * idx_dtype.itemsize > len(iv) or voff + k * n * dtype.itemsize > len(vv):
+                raise GltfError(f"{self.name}: accessor {index}: sparse data runs past its bufferViews")
+            ids = np.frombuffer(iv, idx_dtype, k, ioff).astype(np.int64)
+            if k and int(ids.max()) >= count:
+                raise GltfError(f"{self.name}: accessor {index}: a sparse index is past its count {count}")
+            vals = np.frombuffer(vv, dtype, k * n, voff).reshape(-1, n)
             out = out.copy()
-            out[ids.astype(np.int64)] = vals
+            out[ids] = vals
         if a.get("normalized") and dtype.kind in "iu":
             info = np.iinfo(dtype)
             out = np.maximum(out.astype(np.float64) / info.max, -1.0).astype(np.float32)
@@ -400,7 +418,152 @@ def _parse_json(data: bytes, name: str) -> dict[str, Any]:
         raise GltfError(f"{name}: not glTF JSON ({e})") from None
     if not isinstance(js, dict) or "asset" not in js:
         raise GltfError(f"{name}: not a glTF document (no 'asset')")
+    _check_structure(js, name)
     return js
+
+
+# ---- structure: every index a reader follows, checked once when the document is read ----
+def _int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_structure(js: dict[str, Any], name: str) -> None:
+    """Raises :class:`GltfError` for the first reference that does not resolve or field of
+    the wrong type among those the readers use: a bad input is answered as a bad input
+    (not an IndexError, KeyError or TypeError later, recorded as a server fault)."""
+
+    def fail(where: str, what: str) -> None:
+        raise GltfError(f"{name}: {where}: {what}")
+
+    def array(key: str) -> list[Any]:
+        v = js.get(key, [])
+        if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+            fail(key, "must be an array of objects")
+        return v  # type: ignore[no-any-return]
+
+    def ref(obj: dict[str, Any], key: str, target: str, where: str, required: bool = False) -> None:
+        if key not in obj:
+            if required:
+                fail(where, f"has no {key}")
+            return
+        v = obj[key]
+        if not _int(v) or not 0 <= v < len(js.get(target, [])):
+            fail(where, f"{key} {v!r} names no {target[:-1]} (there are {len(js.get(target, []))})")
+
+    def count(obj: dict[str, Any], key: str, where: str, required: bool = False, low: int = 0) -> None:
+        if key not in obj:
+            if required:
+                fail(where, f"has no {key}")
+            return
+        if not _int(obj[key]) or obj[key] < low:
+            fail(where, f"{key} must be an integer >= {low}, not {obj[key]!r}")
+
+    for key in ("buffers", "bufferViews", "accessors", "images", "samplers", "textures", "materials", "meshes"):
+        array(key)
+    for key in ("buffers", "images"):
+        for i, item in enumerate(js.get(key, [])):
+            if "uri" in item and not isinstance(item["uri"], str):
+                fail(f"{key[:-1]} {i}", f"uri must be a string, not {item['uri']!r}")
+    for i, b in enumerate(js.get("buffers", [])):
+        count(b, "byteLength", f"buffer {i}")
+    for i, v in enumerate(js.get("bufferViews", [])):
+        where = f"bufferView {i}"
+        ref(v, "buffer", "buffers", where, required=True)
+        count(v, "byteLength", where, required=True)
+        count(v, "byteOffset", where)
+        count(v, "byteStride", where, low=1)
+    for i, a in enumerate(js.get("accessors", [])):
+        where = f"accessor {i}"
+        if not _int(a.get("componentType")) or a["componentType"] not in COMPONENT_DTYPES:
+            fail(where, f"componentType {a.get('componentType')!r} is not one of {sorted(COMPONENT_DTYPES)}")
+        if not isinstance(a.get("type"), str) or a["type"] not in _COMPONENTS:
+            fail(where, f"type {a.get('type')!r} is not one of {sorted(_COMPONENTS)}")
+        count(a, "count", where, required=True)
+        ref(a, "bufferView", "bufferViews", where)
+        count(a, "byteOffset", where)
+        if "sparse" in a:
+            sp = a["sparse"]
+            if (
+                not isinstance(sp, dict)
+                or not isinstance(sp.get("indices"), dict)
+                or not isinstance(sp.get("values"), dict)
+            ):
+                fail(where, "sparse needs indices and values objects")
+            count(sp, "count", f"{where} sparse", required=True)
+            for part in ("indices", "values"):
+                ref(sp[part], "bufferView", "bufferViews", f"{where} sparse {part}", required=True)
+                count(sp[part], "byteOffset", f"{where} sparse {part}")
+            if not _int(sp["indices"].get("componentType")) or sp["indices"]["componentType"] not in (5121, 5123, 5125):
+                fail(where, f"sparse indices componentType {sp['indices'].get('componentType')!r}")
+    for i, im in enumerate(js.get("images", [])):
+        ref(im, "bufferView", "bufferViews", f"image {i}")
+        if "mimeType" in im and not isinstance(im["mimeType"], str):
+            fail(f"image {i}", "mimeType must be a string")
+    for i, smp in enumerate(js.get("samplers", [])):
+        for key in ("wrapS", "wrapT", "magFilter", "minFilter"):
+            if key in smp and not _int(smp[key]):
+                fail(f"sampler {i}", f"{key} must be an integer, not {smp[key]!r}")
+    for i, t in enumerate(js.get("textures", [])):
+        ref(t, "source", "images", f"texture {i}")
+        ref(t, "sampler", "samplers", f"texture {i}")
+        if not isinstance(t.get("extensions", {}), dict):
+            fail(f"texture {i}", "extensions must be an object")
+    for i, m in enumerate(js.get("materials", [])):
+        _check_material(m, f"material {i}", len(js.get("textures", [])), fail)
+    for i, mesh in enumerate(js.get("meshes", [])):
+        prims = mesh.get("primitives", [])
+        if not isinstance(prims, list) or not all(isinstance(p, dict) for p in prims):
+            fail(f"mesh {i}", "primitives must be an array of objects")
+        for k, prim in enumerate(prims):
+            where = f"mesh {i} primitive {k}"
+            attrs = prim.get("attributes", {})
+            if not isinstance(attrs, dict):
+                fail(where, "attributes must be an object")
+            for attr in attrs:
+                ref(attrs, attr, "accessors", f"{where} attribute {attr}")
+            ref(prim, "indices", "accessors", where)
+            ref(prim, "material", "materials", where)
+            count(prim, "mode", where)
+
+
+def _check_material(m: dict[str, Any], where: str, textures: int, fail: Any) -> None:
+    if "alphaMode" in m and not isinstance(m["alphaMode"], str):
+        fail(where, f"alphaMode must be a string, not {m['alphaMode']!r}")
+    if "alphaCutoff" in m and not _num(m["alphaCutoff"]):
+        fail(where, f"alphaCutoff must be a number, not {m['alphaCutoff']!r}")
+    pbr = m.get("pbrMetallicRoughness", {})
+    if not isinstance(pbr, dict):
+        fail(where, "pbrMetallicRoughness must be an object")
+    factor = pbr.get("baseColorFactor", [1, 1, 1, 1])
+    if not isinstance(factor, list) or len(factor) != 4 or not all(_num(x) for x in factor):
+        fail(where, f"baseColorFactor must be 4 numbers, not {factor!r}")
+    if "baseColorTexture" not in pbr:
+        return
+    tex = pbr["baseColorTexture"]
+    if not isinstance(tex, dict):
+        fail(where, "baseColorTexture must be an object")
+    index = tex.get("index")
+    if not _int(index) or not 0 <= index < textures:
+        fail(where, f"baseColorTexture index {index!r} names no texture (there are {textures})")
+    if "texCoord" in tex and (not _int(tex["texCoord"]) or tex["texCoord"] < 0):
+        fail(where, f"baseColorTexture texCoord must be an integer >= 0, not {tex['texCoord']!r}")
+    ext = tex.get("extensions", {})
+    if not isinstance(ext, dict):
+        fail(where, "baseColorTexture extensions must be an object")
+    tt = ext.get("KHR_texture_transform", {})
+    if not isinstance(tt, dict):
+        fail(where, "KHR_texture_transform must be an object")
+    for key in ("offset", "scale"):
+        if key in tt and (not isinstance(tt[key], list) or len(tt[key]) != 2 or not all(_num(x) for x in tt[key])):
+            fail(where, f"KHR_texture_transform {key} must be 2 numbers, not {tt[key]!r}")
+    if "rotation" in tt and not _num(tt["rotation"]):
+        fail(where, f"KHR_texture_transform rotation must be a number, not {tt['rotation']!r}")
+    if "texCoord" in tt and (not _int(tt["texCoord"]) or tt["texCoord"] < 0):
+        fail(where, f"KHR_texture_transform texCoord must be an integer >= 0, not {tt['texCoord']!r}")
 
 
 def load(path: str | os.PathLike[str], *, name: str | None = None) -> Document:

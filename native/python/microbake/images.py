@@ -17,10 +17,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from microbake.errors import InputError
+
 __all__ = ["Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"]
 
 
-class ImageError(ValueError):
+class ImageError(InputError):
     """An image that cannot be read or written."""
 
 

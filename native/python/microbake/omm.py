@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from microbake import _native, _threads, bary
 from microbake.cancel import CancelToken
-from microbake.errors import Canceled
+from microbake.errors import Canceled, InputError
 
 __all__ = [
     "ADDRESS_MODES",
@@ -63,7 +63,7 @@ class State(enum.IntEnum):
     UNKNOWN_OPAQUE = 3
 
 
-class OmmError(ValueError):
+class OmmError(InputError):
     """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small),
     or an output it cannot make (a ``.bary`` when every triangle is uniform)."""
 

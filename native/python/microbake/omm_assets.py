@@ -202,7 +202,10 @@ def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.
                         missing = True
                         corner.append(0)
                         continue
-                    k = int(fields[1])
+                    try:
+                        k = int(fields[1])
+                    except ValueError:
+                        raise omm.OmmError(f"{path}:{lineno}: {c!r} is not a v/vt index") from None
                     corner.append(k - 1 if k > 0 else len(vts) + k)
                 for i in range(1, len(corner) - 1):  # fan
                     tris.append((corner[0], corner[i], corner[i + 1]))
@@ -351,13 +354,13 @@ def bake_asset(
         tt = (tex_ref or {}).get("extensions", {}).get("KHR_texture_transform", {})
         set_index = int(tt.get("texCoord", (tex_ref or {}).get("texCoord", 0)))
         attr = f"TEXCOORD_{set_index}"
-        if attr not in prim["attributes"]:
+        if attr not in prim.get("attributes", {}):
             raise omm.OmmError(f"{path}: {where} has no {attr} (no UVs to bake over)")
-        uv = np.asarray(doc.accessor(prim["attributes"][attr]), np.float32).reshape(-1, 2)
+        uv = np.asarray(doc.accessor(prim["attributes"][attr], "VEC2"), np.float32).reshape(-1, 2)
         if tt:
             uv = _texture_transform(uv, tt)
         if "indices" in prim:
-            flat = np.asarray(doc.accessor(prim["indices"]), np.int64).reshape(-1)
+            flat = np.asarray(doc.accessor(prim["indices"], "SCALAR"), np.int64).reshape(-1)
         else:
             flat = np.arange(len(uv), dtype=np.int64)
         idx = flat[: len(flat) // 3 * 3].reshape(-1, 3).astype(np.uint32)

@@ -15,6 +15,7 @@ from typing import Any
 from fastapi import FastAPI
 
 from microbake import __version__
+from microbake.service.body_limit import JobBodyLimit
 from microbake.service.config import Settings
 from microbake.service.db import Database
 from microbake.service.problems import install_handlers
@@ -98,6 +99,7 @@ def create_app(settings: Settings, *, open_access: bool = False, run_reaper: boo
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
     state.queue_depth = queue_depth
     install_handlers(app)
+    app.add_middleware(JobBodyLimit, max_bytes=settings.max_job_body_bytes)
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)
     return app

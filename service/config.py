@@ -44,6 +44,11 @@ class Settings:
     gc_interval: float
     worker_concurrency: int
     bake_threads: int
+    max_unpacked_bytes: int  # a job's zip members together; a glTF and the files it reads
+    max_zip_members: int
+    max_image_pixels: int  # per texture, from its header, before decoding
+    max_triangles: int  # per omm job, over the primitives baked
+    max_job_body_bytes: int  # the JSON body of POST /v1/jobs
 
     @property
     def embedded_broker(self) -> bool:
@@ -110,4 +115,9 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         gc_interval=float(get("gc_interval", 3600.0)),
         worker_concurrency=int(get("worker_concurrency", 1)),
         bake_threads=int(get("bake_threads", 1)),
+        max_unpacked_bytes=int(get("max_unpacked_bytes", 1 << 31)),
+        max_zip_members=int(get("max_zip_members", 10_000)),
+        max_image_pixels=int(get("max_image_pixels", 1 << 28)),
+        max_triangles=int(get("max_triangles", 1 << 24)),
+        max_job_body_bytes=int(get("max_job_body_bytes", 1 << 20)),
     )

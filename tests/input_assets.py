@@ -83,13 +83,34 @@ def quad_gltf(folder: Path, *, buffer_uri: str = "quad.bin", image_uri: str = "a
     return out
 
 
-def png_header(width: int, height: int) -> bytes:
-    """A PNG that declares ``width`` x ``height`` RGBA (a valid IHDR with its CRC) followed
-    by one tiny IDAT and IEND: a decompression bomb's header without its bytes."""
+def png_header(width: int, height: int, pad: int = 4 << 20) -> bytes:
+    """A PNG that declares ``width`` x ``height`` RGBA (a valid IHDR with its CRC), then an
+    ancillary chunk of ``pad`` bytes (a real bomb is megabytes; OpenImageIO's own check of
+    the header against the file size lets those through), one tiny IDAT and IEND: a
+    decompression bomb's header without the cost of compressing its pixels."""
     import zlib
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b"")
+    padding = chunk(b"paDd", bytes(pad))
+    idat = chunk(b"IDAT", zlib.compress(b"\0" * 64))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + padding + idat + chunk(b"IEND", b"")
+
+
+def zip_bomb(path: Path, member_bytes: int = 1 << 30, members: int = 1) -> Path:
+    """A zip whose ``members`` members are ``member_bytes`` zeros each, deflated: written
+    in 1 MiB chunks, so neither the test nor the file (about 1 MB per GiB) is large."""
+    import zipfile
+
+    chunk = bytes(1 << 20)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        z.writestr("scene/quad.gltf", '{"asset": {"version": "2.0"}}')
+        for k in range(members):
+            with z.open(f"scene/zeros{k}.bin", "w", force_zip64=True) as f:
+                left = member_bytes
+                while left > 0:
+                    f.write(chunk[: min(left, len(chunk))])
+                    left -= len(chunk)
+    return path

@@ -91,6 +91,7 @@ def test_omm_public_api() -> None:
 def test_asset_modules_public_api() -> None:
     assert set(gltf.__all__) == {
         "COMPONENT_DTYPES",
+        "MAX_BYTES",
         "Document",
         "GltfError",
         "atomic_write",
@@ -98,9 +99,18 @@ def test_asset_modules_public_api() -> None:
         "load_bytes",
         "resolve_uri",
     }
-    assert set(images.__all__) == {"Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"}
+    assert set(images.__all__) == {
+        "MAX_PIXELS",
+        "Alpha",
+        "ImageError",
+        "load_alpha",
+        "load_alpha_bytes",
+        "mip_chain",
+        "save_png",
+    }
     assert set(omm_assets.__all__) == {
-        "EXTENSION", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview", "write_raw",
+        "EXTENSION", "MAX_TRIANGLES", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview",
+        "write_raw",
     }  # fmt: skip
     for m in (gltf, images, omm_assets):
         assert all(hasattr(m, n) for n in m.__all__)
@@ -126,7 +136,7 @@ def test_namespaced_import_names() -> None:
 
 
 def test_errors_and_cancel_public_api() -> None:
-    assert set(errors.__all__) == {"Canceled", "InputError", "MicrobakeError"}
+    assert set(errors.__all__) == {"Canceled", "InputError", "LimitExceeded", "MicrobakeError"}
     assert set(cancel.__all__) == {"CancelToken", "Canceled"}
 
 

@@ -20,9 +20,9 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from microbake import __version__, bary, dmm, images, omm, omm_assets
-from microbake.errors import InputError
+from microbake.errors import InputError, LimitExceeded
 
-__all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
+__all__ = ["BAKER_VERSION", "InputLimits", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
 
 # Part of every cache key: a new baker or codec version never reuses old results.
 BAKER_VERSION = f"microbake-{__version__}-omm2-dispc1"  # omm2: exact ties, no empty .bary
@@ -54,6 +54,56 @@ def media_type_for(filename: str) -> str:
 
 class JobInputError(InputError):
     """The job's inputs or params cannot be baked; the message says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class InputLimits:
+    """How large an input may get once unpacked or decoded; each is checked before the
+    allocation it bounds. The defaults are the settings' (service/config.py)."""
+
+    max_unpacked_bytes: int = 1 << 31  # a zip's members together; a glTF and the files it reads
+    max_zip_members: int = 10_000
+    max_image_pixels: int = images.MAX_PIXELS  # per texture, from its header
+    max_triangles: int = omm_assets.MAX_TRIANGLES
+
+    def exceeded(self, e: LimitExceeded) -> JobInputError:
+        """The library's message, plus the setting that raises the limit."""
+        setting = {"max_bytes": "max_unpacked_bytes", "max_pixels": "max_image_pixels"}.get(e.limit, e.limit)
+        return JobInputError(f"{e}; the setting {setting} (MICROBAKE_{setting.upper()}) raises it")
+
+
+def _too_large(what: str, limit: int, setting: str) -> JobInputError:
+    return JobInputError(
+        f"{what}, more than the limit of {limit}; the setting {setting} (MICROBAKE_{setting.upper()}) raises it"
+    )
+
+
+def _extract(archive: Path, name: str, dst_root: Path, limits: InputLimits) -> None:
+    """Every member of a zip under ``dst_root``: at most ``max_zip_members`` members and
+    ``max_unpacked_bytes`` bytes, checked on the declared sizes first and again on the bytes
+    as they are written (a declared size can lie)."""
+    budget = limits.max_unpacked_bytes
+    try:
+        with zipfile.ZipFile(archive) as z:
+            members = [i for i in z.infolist() if not i.is_dir()]
+            if len(members) > limits.max_zip_members:
+                raise _too_large(f"{name}: {len(members)} members", limits.max_zip_members, "max_zip_members")
+            declared = sum(i.file_size for i in members)
+            if declared > budget:
+                raise _too_large(f"{name}: {declared} bytes unpacked", budget, "max_unpacked_bytes")
+            for info in members:
+                dst = _safe_path(dst_root, info.filename)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                with z.open(info) as src, open(dst, "wb") as out:
+                    while chunk := src.read(1 << 20):
+                        budget -= len(chunk)
+                        if budget < 0:
+                            raise _too_large(
+                                f"{name}: more bytes unpacked", limits.max_unpacked_bytes, "max_unpacked_bytes"
+                            )
+                        out.write(chunk)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError) as e:
+        raise JobInputError(f"{name}: not a readable zip archive ({e})") from None
 
 
 @dataclasses.dataclass
@@ -88,7 +138,12 @@ def _safe_path(root: Path, relative: str) -> Path:
 
 
 def _omm(
-    files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+    files: dict[str, Path],
+    names: dict[str, str],
+    params: dict[str, Any],
+    work: Path,
+    progress: Progress,
+    limits: InputLimits,
 ) -> Result:
     mesh, name = files["mesh"], names["mesh"]
     suffix = PurePosixPath(name).suffix.lower()
@@ -96,16 +151,7 @@ def _omm(
     src.mkdir(exist_ok=True)
     texture = None
     if suffix == ".zip":
-        try:
-            with zipfile.ZipFile(mesh) as z:
-                for info in z.infolist():
-                    if info.is_dir():
-                        continue
-                    dst = _safe_path(src, info.filename)
-                    dst.parent.mkdir(parents=True, exist_ok=True)
-                    dst.write_bytes(z.read(info))
-        except zipfile.BadZipFile:
-            raise JobInputError(f"{name}: not a zip archive") from None
+        _extract(mesh, name, src, limits)
         found = sorted(p for p in src.rglob("*") if p.suffix.lower() in (".gltf", ".glb"))
         if not found:
             raise JobInputError(f"{name}: the archive holds no .gltf or .glb")
@@ -148,7 +194,12 @@ def _omm(
             dedup=params["dedup"],
             threads=params.get("_threads", 1),
             progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
+            max_pixels=limits.max_image_pixels,
+            max_bytes=limits.max_unpacked_bytes,
+            max_triangles=limits.max_triangles,
         )
+    except LimitExceeded as e:
+        raise limits.exceeded(e) from None
     except InputError as e:  # every reader's error (OmmError, GltfError, ImageError...)
         raise JobInputError(str(e)) from None
     bake_seconds = time.perf_counter() - t0
@@ -250,14 +301,21 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
 
 
 def run_pipeline(
-    kind: str, files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+    kind: str,
+    files: dict[str, Path],
+    names: dict[str, str],
+    params: dict[str, Any],
+    work: Path,
+    progress: Progress,
+    limits: InputLimits | None = None,
 ) -> Result:
     """``files``: input role -> local path (glTF side files as ``files/<relative uri>``);
-    ``names``: role -> the asset's file name."""
+    ``names``: role -> the asset's file name; ``limits``: how large inputs may get."""
+    limits = limits or InputLimits()
     if kind == "omm":
         if "mesh" not in files:
             raise JobInputError("an omm job needs inputs.mesh")
-        return _omm(files, names, params, work, progress)
+        return _omm(files, names, params, work, progress, limits)
     if kind == "dmm-compress":
         if "bary" not in files:
             raise JobInputError("a dmm-compress job needs inputs.bary")

@@ -25,7 +25,7 @@ from sqlalchemy.exc import OperationalError
 from microbake.service.config import Settings
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.store import BlobStore, copy_to
-from microbake.worker.pipeline import JobInputError, run_pipeline
+from microbake.worker.pipeline import InputLimits, JobInputError, run_pipeline
 
 __all__ = ["Canceled", "TransientError", "run_job", "worker_name"]
 
@@ -103,7 +103,10 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
     try:
         files, names = _fetch(inputs, db, store, work)
         params["_threads"] = settings.bake_threads
-        result = run_pipeline(kind, files, names, params, work, progress)
+        limits = InputLimits(
+            settings.max_unpacked_bytes, settings.max_zip_members, settings.max_image_pixels, settings.max_triangles
+        )
+        result = run_pipeline(kind, files, names, params, work, progress, limits)
         if canceled.is_set():
             raise Canceled()
         progress(0.95, "storing outputs")

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from ..input_assets import SECRET, quad_gltf
+from ..input_assets import SECRET, png_header, quad_gltf, zip_bomb
 from .conftest import Service, upload, wait_job
 
 
 @pytest.fixture(scope="module")
 def svc(tmp_path_factory: pytest.TempPathFactory):
-    s = Service(tmp_path_factory.mktemp("hostile"))
+    s = Service(tmp_path_factory.mktemp("hostile"), env={"MICROBAKE_MAX_UNPACKED_BYTES": str(256 << 20)})
     yield s
     s.stop()
 
@@ -53,3 +53,56 @@ def test_an_unused_image_is_not_shipped_back(svc: Service, tmp_path: Path) -> No
         assert done["status"] == "succeeded", done
         for m in done["manifest"]:
             assert SECRET not in c.get(f"/v1/artifacts/{m['sha256']}").content, m["name"]
+
+
+def test_a_zip_bomb_fails_with_a_problem_naming_the_setting(svc: Service, tmp_path: Path) -> None:
+    bomb = zip_bomb(tmp_path / "bomb.zip")
+    with svc.client() as c:
+        done = _omm_job(c, {"mesh": upload(c, bomb)["sha256"]})
+        assert done["status"] == "failed" and done["error"]["status"] == 422, done
+        assert "MICROBAKE_MAX_UNPACKED_BYTES" in done["error"]["detail"]
+
+
+def test_a_png_bomb_fails_with_a_problem_naming_the_setting(svc: Service, tmp_path: Path) -> None:
+    (tmp_path / "m.obj").write_text("vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    (tmp_path / "bomb.png").write_bytes(png_header(30000, 30000))
+    with svc.client() as c:
+        inputs = {
+            "mesh": upload(c, tmp_path / "m.obj")["sha256"],
+            "texture": upload(c, tmp_path / "bomb.png")["sha256"],
+        }
+        done = _omm_job(c, inputs)
+        assert done["status"] == "failed" and done["error"]["status"] == 422, done
+        assert "MICROBAKE_MAX_IMAGE_PIXELS" in done["error"]["detail"]
+
+
+def test_an_accessor_count_of_2_31_is_a_422_not_a_500(svc: Service, tmp_path: Path) -> None:
+    path = quad_gltf(tmp_path / "asset")
+    js = json.loads(path.read_text())
+    js["accessors"][1]["count"] = 2**31
+    del js["accessors"][1]["bufferView"]
+    path.write_text(json.dumps(js))
+    with svc.client() as c:
+        files = {u: upload(c, path.parent / u)["sha256"] for u in ("quad.bin", "alpha.png")}
+        done = _omm_job(c, {"mesh": upload(c, path)["sha256"], "files": files})
+        assert done["status"] == "failed" and done["error"]["status"] == 422, done
+        assert "MICROBAKE_MAX_UNPACKED_BYTES" in done["error"]["detail"]
+
+
+def test_a_job_body_over_the_limit_is_a_413_with_or_without_content_length(svc: Service) -> None:
+    body = json.dumps({"kind": "omm", "inputs": {"mesh": "0" * 64}, "params": {"x": "y" * (2 << 20)}}).encode()
+    with svc.client() as c:
+        r = c.post("/v1/jobs", content=body, headers={"Content-Type": "application/json"})
+        assert r.status_code == 413 and r.headers["content-type"] == "application/problem+json", r.text
+        assert "MICROBAKE_MAX_JOB_BODY_BYTES" in r.json()["detail"]
+
+        def chunks():
+            for k in range(0, len(body), 64 << 10):
+                yield body[k : k + (64 << 10)]
+
+        r = c.post("/v1/jobs", content=chunks(), headers={"Content-Type": "application/json"})
+        assert "content-length" not in {k.lower() for k in r.request.headers}
+        assert r.status_code == 413 and "max_job_body_bytes" in r.json()["detail"]
+        # a body under the limit still reaches the route (here: an unknown asset)
+        r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": "0" * 64}, "params": {}})
+        assert r.status_code in (404, 422) and r.status_code != 413, r.text

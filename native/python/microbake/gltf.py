@@ -31,13 +31,23 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from microbake.errors import InputError
+from microbake.errors import InputError, LimitExceeded
 
-__all__ = ["COMPONENT_DTYPES", "Document", "GltfError", "atomic_write", "load", "load_bytes", "resolve_uri"]
+__all__ = [
+    "COMPONENT_DTYPES",
+    "MAX_BYTES",
+    "Document",
+    "GltfError",
+    "atomic_write",
+    "load",
+    "load_bytes",
+    "resolve_uri",
+]
 
 COMPONENT_DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5124: "<i4", 5125: "<u4", 5126: "<f4"}
 _COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
+MAX_BYTES = 1 << 30  # default of load's max_bytes
 
 
 class GltfError(InputError):
@@ -90,12 +100,23 @@ class Document:
     buffers: list[bytearray]
     base: Path | None
     name: str
-    max_bytes: int = 1 << 30  # what reading may produce: files, data: URIs, one accessor's array
-    limit_hint: str = ""  # appended to a limit's message: the setting that raises it
+    max_bytes: int = MAX_BYTES  # what reading may produce: the file, its buffers, one accessor's array
+    read: int = 0  # bytes read so far (the document itself, buffers, images)
+
+    def _charge(self, n: int, what: str) -> None:
+        """Counts ``n`` more bytes read, before they are read."""
+        if self.read + n > self.max_bytes:
+            raise LimitExceeded(
+                f"{self.name}: {what} takes the bytes read past the limit of {self.max_bytes} (max_bytes)",
+                "max_bytes",
+                self.max_bytes,
+            )
+        self.read += n
 
     # ---- reading ---------------------------------------------------------------------
     def _resolve(self, uri: str) -> bytes:
         if uri.startswith("data:"):
+            self._charge(len(uri) * 3 // 4, "a data: URI")
             try:
                 return base64.b64decode(uri.split(",", 1)[1])
             except (IndexError, ValueError) as e:
@@ -103,9 +124,11 @@ class Document:
         p = resolve_uri(self.base, uri, self.name)
         try:
             with open(p, "rb") as f:
-                if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # swapped since resolve_uri looked
+                st = os.fstat(f.fileno())
+                if not stat.S_ISREG(st.st_mode):  # swapped since resolve_uri looked
                     raise GltfError(f"{self.name}: uri {uri!r} is refused: not a regular file")
-                return f.read()
+                self._charge(st.st_size, repr(uri))
+                return f.read(st.st_size)
         except OSError as e:
             raise GltfError(f"{self.name}: cannot read {uri!r}: {e.strerror}") from None
 
@@ -133,9 +156,11 @@ class Document:
         n, count = _COMPONENTS[a["type"]], a["count"]
         # every size is checked before anything is allocated: a count of 2^31 is an answer, not an allocation
         if count * n * dtype.itemsize > self.max_bytes:
-            raise GltfError(
+            raise LimitExceeded(
                 f"{self.name}: accessor {index} holds {count * n * dtype.itemsize} bytes, more than the limit of"
-                f" {self.max_bytes} bytes{self.limit_hint}"
+                f" {self.max_bytes} (max_bytes)",
+                "max_bytes",
+                self.max_bytes,
             )
         if "bufferView" in a:
             v = self.json["bufferViews"][a["bufferView"]]
@@ -361,8 +386,14 @@ def atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
         raise
 
 
-def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None) -> Document:
-    """A .glb or .gltf held in memory; ``base`` resolves its relative URIs."""
+def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None, max_bytes: int = MAX_BYTES) -> Document:
+    """A .glb or .gltf held in memory; ``base`` resolves its relative URIs. ``max_bytes``:
+    the most the document and the buffers it reads may hold, and the largest accessor
+    (:class:`~microbake.errors.LimitExceeded` before reading or allocating more)."""
+    if len(data) > max_bytes:
+        raise LimitExceeded(
+            f"{name}: {len(data)} bytes, more than the limit of {max_bytes} (max_bytes)", "max_bytes", max_bytes
+        )
     if data[:4] == b"glTF":
         if len(data) < 20:
             raise GltfError(f"{name}: truncated GLB header")
@@ -383,7 +414,7 @@ def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None) -> 
         if js is None:
             raise GltfError(f"{name}: GLB without a JSON chunk")
         doc_json = _parse_json(js, name)
-        doc = Document(doc_json, [], base, name)
+        doc = Document(doc_json, [], base, name, max_bytes, len(data))
         for i, b in enumerate(doc_json.get("buffers", [])):
             if "uri" in b:
                 doc.buffers.append(bytearray(doc._resolve(b["uri"])))
@@ -393,7 +424,7 @@ def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None) -> 
                 raise GltfError(f"{name}: buffer {i} has no uri and is not the GLB's BIN chunk")
         _check_image_uris(doc)
         return doc
-    doc = Document(_parse_json(data, name), [], base, name)
+    doc = Document(_parse_json(data, name), [], base, name, max_bytes, len(data))
     for i, b in enumerate(doc.json.get("buffers", [])):
         if "uri" not in b:
             raise GltfError(f"{name}: buffer {i} has no uri (only a .glb may have one)")
@@ -566,16 +597,21 @@ def _check_material(m: dict[str, Any], where: str, textures: int, fail: Any) -> 
         fail(where, f"KHR_texture_transform texCoord must be an integer >= 0, not {tt['texCoord']!r}")
 
 
-def load(path: str | os.PathLike[str], *, name: str | None = None) -> Document:
+def load(path: str | os.PathLike[str], *, name: str | None = None, max_bytes: int = MAX_BYTES) -> Document:
     """A .gltf / .glb file; its external files are read from its folder only (``resolve_uri``).
     ``name``: what messages call it (default: the path)."""
     p = Path(path)
     label = str(p) if name is None else name
     try:
-        if not stat.S_ISREG(os.stat(p).st_mode):  # before open: opening a FIFO blocks
+        st = os.stat(p)
+        if not stat.S_ISREG(st.st_mode):  # before open: opening a FIFO blocks
             raise GltfError(f"cannot read {label}: not a regular file")
+        if st.st_size > max_bytes:
+            raise LimitExceeded(
+                f"{label}: {st.st_size} bytes, more than the limit of {max_bytes} (max_bytes)", "max_bytes", max_bytes
+            )
         with open(p, "rb") as f:
             data = f.read()
     except OSError as e:
         raise GltfError(f"cannot read {label}: {e.strerror}") from None
-    return load_bytes(data, name=label, base=p.parent)
+    return load_bytes(data, name=label, base=p.parent, max_bytes=max_bytes)

@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from microbake.errors import InputError
+from microbake.errors import InputError, LimitExceeded
 
-__all__ = ["Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"]
+__all__ = ["MAX_PIXELS", "Alpha", "ImageError", "load_alpha", "load_alpha_bytes", "mip_chain", "save_png"]
+
+MAX_PIXELS = 1 << 28  # default of load_alpha's max_pixels: 16384^2
 
 
 class ImageError(InputError):
@@ -46,12 +48,33 @@ def _oiio() -> Any:
     return oiio
 
 
-def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alpha:
-    """The alpha channel of an image file (or ``channel``, counted from 0)."""
+def load_alpha(
+    path: str | os.PathLike[str], channel: int | None = None, *, max_pixels: int = MAX_PIXELS, name: str | None = None
+) -> Alpha:
+    """The alpha channel of an image file (or ``channel``, counted from 0).
+
+    ``max_pixels``: the header's width x height x depth is checked against it before any
+    pixel is decoded (:class:`~microbake.errors.LimitExceeded`): a 3.5 MB PNG may declare
+    30000^2 pixels, 10 GB once decoded. ``name``: what messages call the file (default: the path).
+    """
     oiio = _oiio()
     p = str(path)
+    label = p if name is None else name
     if not Path(p).is_file():
-        raise ImageError(f"cannot read texture {p}: no such file")
+        raise ImageError(f"cannot read texture {label}: no such file")
+    header = oiio.ImageInput.open(p)
+    if header is None:
+        raise ImageError(f"cannot read texture {label}: {oiio.geterror().strip() or 'unsupported format'}")
+    hs = header.spec()
+    header.close()
+    pixels = int(hs.width) * int(hs.height) * max(int(hs.depth), 1)
+    if pixels > max_pixels:
+        raise LimitExceeded(
+            f"texture {label} declares {hs.width}x{hs.height} = {pixels} pixels, more than the limit of"
+            f" {max_pixels} (max_pixels)",
+            "max_pixels",
+            max_pixels,
+        )
     # Only alpha is read, and associating the colours with it (what OpenImageIO does by
     # default on reading unassociated data, such as PNG's) never changes alpha itself: skip
     # that pass. A 1024^2 RGBA PNG then loads in 21 ms instead of 37 ms here, alpha identical.
@@ -59,13 +82,13 @@ def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alph
     config.attribute("oiio:UnassociatedAlpha", 1)
     buf = oiio.ImageBuf(p, 0, 0, config)
     if buf.has_error:
-        raise ImageError(f"cannot read texture {p}: {buf.geterror().strip() or 'unsupported format'}")
+        raise ImageError(f"cannot read texture {label}: {buf.geterror().strip() or 'unsupported format'}")
     spec = buf.spec()
     ch = spec.alpha_channel if channel is None else channel
     if ch >= spec.nchannels:
-        raise ImageError(f"texture {p} has {spec.nchannels} channels, channel {ch} asked for")
+        raise ImageError(f"texture {label} has {spec.nchannels} channels, channel {ch} asked for")
     if ch < 0:
-        return Alpha(np.ones((spec.height, spec.width), np.float32), False, -1, p)
+        return Alpha(np.ones((spec.height, spec.width), np.float32), False, -1, label)
     base = str(spec.format).lower()
     u8 = None
     if base in ("uint8", "uint16"):
@@ -77,18 +100,19 @@ def load_alpha(path: str | os.PathLike[str], channel: int | None = None) -> Alph
     else:
         a = np.asarray(buf.get_pixels(oiio.FLOAT)[:, :, ch], np.float32)
     if buf.has_error:
-        raise ImageError(f"cannot decode texture {p}: {buf.geterror().strip()}")
-    return Alpha(np.ascontiguousarray(a), True, ch, p, u8)
+        raise ImageError(f"cannot decode texture {label}: {buf.geterror().strip()}")
+    return Alpha(np.ascontiguousarray(a), True, ch, label, u8)
 
 
-def load_alpha_bytes(data: bytes, suffix: str, name: str, channel: int | None = None) -> Alpha:
+def load_alpha_bytes(
+    data: bytes, suffix: str, name: str, channel: int | None = None, *, max_pixels: int = MAX_PIXELS
+) -> Alpha:
     """The same, for an image held in memory (e.g. a glTF bufferView); ``suffix`` such as
     ".png" tells OpenImageIO the format."""
     with tempfile.TemporaryDirectory(prefix="microbake-img-") as d:
         f = Path(d) / f"image{suffix}"
         f.write_bytes(data)
-        a = load_alpha(f, channel)
-    return dataclasses.replace(a, source=name)
+        return load_alpha(f, channel, max_pixels=max_pixels, name=name)
 
 
 def mip_chain(alpha: npt.NDArray[np.float32], count: int) -> list[npt.NDArray[np.float32]]:

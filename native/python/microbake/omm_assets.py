@@ -29,9 +29,11 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import _native, gltf, images, omm
+from microbake.errors import LimitExceeded
 
 __all__ = [
     "EXTENSION",
+    "MAX_TRIANGLES",
     "AssetBake",
     "BakedPrimitive",
     "bake_asset",
@@ -41,6 +43,7 @@ __all__ = [
 ]
 
 EXTENSION = "EXT_mesh_opacity_micromap"
+MAX_TRIANGLES = 1 << 24  # default of bake_asset's and read_obj's max_triangles
 _WRAP = {10497: "wrap", 33071: "clamp", 33648: "mirror"}
 _NEAREST_FILTERS = {9728, 9984, 9986}  # NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR
 
@@ -128,6 +131,7 @@ class AssetBake:
             [bytearray(b) for b in self.document.buffers],
             self.document.base,
             self.document.name,
+            self.document.max_bytes,
         )
         root = doc.json.setdefault("extensions", {}).setdefault(EXTENSION, {})
         micromaps = root.setdefault("micromaps", [])
@@ -179,8 +183,11 @@ class AssetBake:
         raise omm.OmmError(f"cannot write {p}: the output must end in .gltf, .glb or .bary")
 
 
-def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
-    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's)."""
+def read_obj(
+    path: str | os.PathLike[str], *, max_triangles: int = MAX_TRIANGLES
+) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
+    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's).
+    More than ``max_triangles`` triangles: :class:`~microbake.errors.LimitExceeded`."""
     vts: list[tuple[float, float]] = []
     tris: list[tuple[int, int, int]] = []
     missing = False
@@ -209,6 +216,8 @@ def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.
                     corner.append(k - 1 if k > 0 else len(vts) + k)
                 for i in range(1, len(corner) - 1):  # fan
                     tris.append((corner[0], corner[i], corner[i + 1]))
+                if len(tris) > max_triangles:
+                    raise _too_many(path, max_triangles)
     if missing or not vts:
         raise omm.OmmError(f"{path}: the mesh has no texture coordinates (faces need v/vt indices)")
     uv = np.array(vts, np.float32)
@@ -249,6 +258,9 @@ def bake_asset(
     dedup: bool = True,
     threads: int = 1,
     progress: Callable[[float, int, str], None] | None = None,
+    max_pixels: int = images.MAX_PIXELS,
+    max_bytes: int = gltf.MAX_BYTES,
+    max_triangles: int = MAX_TRIANGLES,
 ) -> AssetBake:
     """Bakes every eligible primitive of a glTF/GLB, or an OBJ with ``texture``.
 
@@ -256,6 +268,9 @@ def bake_asset(
     ``cutoff`` / ``compare`` / ``filter`` / ``address`` override what the file says.
     ``progress(done, total, what)``: ``done`` primitives of ``total`` (fractional while one
     bakes, from the baker's own counters), ``what`` the primitive.
+    Limits, each checked before the allocation it bounds (:class:`~microbake.errors.LimitExceeded`):
+    ``max_pixels`` per texture (from its header), ``max_bytes`` read from the glTF and its
+    files, ``max_triangles`` over the primitives baked.
     """
     path = Path(mesh)
     if level is not None and not 0 <= level <= omm.MAX_LEVEL:
@@ -280,8 +295,8 @@ def bake_asset(
     if path.suffix.lower() == ".obj":
         if texture is None:
             raise omm.OmmError(f"{path}: an OBJ needs --texture (the alpha image)")
-        idx, uv = read_obj(path)
-        a = images.load_alpha(texture)
+        idx, uv = read_obj(path, max_triangles=max_triangles)
+        a = images.load_alpha(texture, max_pixels=max_pixels)
         if not a.has_alpha:
             warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
         # one 8-bit image: its bytes, compared with the cutoff exactly
@@ -321,7 +336,7 @@ def bake_asset(
 
     if path.suffix.lower() not in (".gltf", ".glb"):
         raise omm.OmmError(f"{path}: meshes are .gltf, .glb or .obj")
-    doc = gltf.load(path)
+    doc = gltf.load(path, max_bytes=max_bytes)
     js = doc.json
     jobs: list[tuple[int, int, dict[str, Any], dict[str, Any]]] = []
     for mi, m in enumerate(js.get("meshes", [])):
@@ -340,6 +355,12 @@ def bake_asset(
                 warnings.append(f"{where}: mode {prim.get('mode')} is not TRIANGLES; skipped")
                 continue
             jobs.append((mi, pi, prim, mat))
+    triangles = 0
+    for _mi, _pi, prim, _mat in jobs:  # from the JSON: before any accessor is read
+        ref = prim["indices"] if "indices" in prim else prim.get("attributes", {}).get("POSITION")
+        triangles += js["accessors"][ref]["count"] // 3 if ref is not None else 0
+    if triangles > max_triangles:
+        raise _too_many(path, max_triangles)
     if not jobs:
         warnings.append(f"{path}: no primitive with alphaMode MASK" + ("" if include_blend else " (BLEND skipped)"))
     cache: dict[tuple[int, int | None], images.Alpha] = {}
@@ -382,10 +403,10 @@ def bake_asset(
             if key not in cache:
                 on_disk = doc.image_file(t["source"])
                 if on_disk is not None:
-                    cache[key] = images.load_alpha(on_disk)
+                    cache[key] = images.load_alpha(on_disk, max_pixels=max_pixels)
                 else:
                     data, suffix, name = doc.image(t["source"])
-                    cache[key] = images.load_alpha_bytes(data, suffix, name)
+                    cache[key] = images.load_alpha_bytes(data, suffix, name, max_pixels=max_pixels)
             a = cache[key]
             tex_name = a.source
             if not a.has_alpha and mat.get("alphaMode") == "MASK":
@@ -439,6 +460,12 @@ def bake_asset(
     if progress:
         progress(len(jobs), len(jobs), "done")
     return AssetBake(path, "gltf", doc, baked, warnings)
+
+
+def _too_many(path: Any, max_triangles: int) -> LimitExceeded:
+    return LimitExceeded(
+        f"{path}: more than the limit of {max_triangles} triangles (max_triangles)", "max_triangles", max_triangles
+    )
 
 
 def _within(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import time
 import zipfile
 from collections.abc import Callable
@@ -137,6 +138,17 @@ def _safe_path(root: Path, relative: str) -> Path:
     return root.joinpath(*p.parts)
 
 
+def _input_names(text: str, work: Path, files: dict[Path, str]) -> str:
+    """``text`` with every path under the job's work folder written as the input's own name
+    (``scene/leaf.png`` inside a zip, the asset's file name otherwise): a problem or a
+    warning never shows the server's data folder."""
+    for path, name in files.items():
+        text = text.replace(str(path), name)
+    for root in (work / "src", work):
+        text = text.replace(f"{root}{os.sep}", "").replace(str(root), ".")
+    return text
+
+
 def _omm(
     files: dict[str, Path],
     names: dict[str, str],
@@ -172,6 +184,10 @@ def _omm(
     else:
         raise JobInputError(f"{name}: an omm mesh is a .glb, .gltf, .zip (of a glTF folder) or .obj")
     progress(0.1, "baking")
+
+    def local(text: str) -> str:
+        return _input_names(text, work, {path: name, **({texture: names["texture"]} if texture else {})})
+
     t0 = time.perf_counter()
     try:
         asset = omm_assets.bake_asset(
@@ -199,16 +215,17 @@ def _omm(
             max_triangles=limits.max_triangles,
         )
     except LimitExceeded as e:
-        raise limits.exceeded(e) from None
+        raise JobInputError(local(str(limits.exceeded(e)))) from None
     except InputError as e:  # every reader's error (OmmError, GltfError, ImageError...)
-        raise JobInputError(str(e)) from None
+        raise JobInputError(local(str(e))) from None
     bake_seconds = time.perf_counter() - t0
     if not asset.primitives:
-        raise JobInputError(f"{name}: nothing to bake ({'; '.join(asset.warnings) or 'no MASK primitive'})")
+        raise JobInputError(local(f"{name}: nothing to bake ({'; '.join(asset.warnings) or 'no MASK primitive'})"))
     progress(0.85, "writing outputs")
     stem = PurePosixPath(name).stem
     stats = asset.stats()
     stats["source"] = name
+    stats["warnings"] = [local(w) for w in stats["warnings"]]
     outputs = []
     if asset.has_omms:
         bary_bytes = asset.to_bary()
@@ -247,7 +264,8 @@ def _dmm(files: dict[str, Path], names: dict[str, str], params: dict[str, Any], 
         try:
             mesh = dmm.read_mesh_triangles(str(mesh_path))
         except InputError as e:
-            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
+            reason = _input_names(str(e), mesh_path.parent, {mesh_path: names["mesh"]})
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({reason})") from None
     progress(0.1, "compressing")
     t0 = time.perf_counter()
     try:
@@ -287,7 +305,8 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
         try:
             mesh_triangles = len(dmm.read_mesh_triangles(str(mesh_path)))
         except InputError as e:
-            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
+            reason = _input_names(str(e), mesh_path.parent, {mesh_path: names["mesh"]})
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({reason})") from None
         bary_triangles: int | None = None
         if v["valid"]:
             f = bary.from_bytes(data)

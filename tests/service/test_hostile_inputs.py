@@ -106,3 +106,30 @@ def test_a_job_body_over_the_limit_is_a_413_with_or_without_content_length(svc: 
         # a body under the limit still reaches the route (here: an unknown asset)
         r = c.post("/v1/jobs", json={"kind": "omm", "inputs": {"mesh": "0" * 64}, "params": {}})
         assert r.status_code in (404, 422) and r.status_code != 413, r.text
+
+
+def test_a_failing_jobs_problem_names_inputs_not_server_paths(svc: Service, tmp_path: Path) -> None:
+    path = quad_gltf(tmp_path / "asset")
+    (tmp_path / "m.obj").write_text("vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    (tmp_path / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"not really" * 10)
+    bad_dmm_mesh = tmp_path / "bad.obj"
+    bad_dmm_mesh.write_text("f 1 x 3\n")
+    with svc.client() as c:
+        jobs = [
+            # a .gltf without its files map: 'quad.bin' is not there
+            ({"mesh": upload(c, path)["sha256"]}, "quad.gltf"),
+            # a texture OpenImageIO cannot read
+            (
+                {
+                    "mesh": upload(c, tmp_path / "m.obj")["sha256"],
+                    "texture": upload(c, tmp_path / "broken.png")["sha256"],
+                },
+                "broken.png",
+            ),
+        ]
+        for inputs, name in jobs:
+            done = _omm_job(c, inputs)
+            detail = done["error"]["detail"]
+            assert done["status"] == "failed" and name in detail, done
+            for leak in (str(svc.data), "/tmp", "/work", "job-", "microbake-img"):
+                assert leak not in detail, (leak, detail)

@@ -64,7 +64,7 @@ def load_alpha(
         raise ImageError(f"cannot read texture {label}: no such file")
     header = oiio.ImageInput.open(p)
     if header is None:
-        raise ImageError(f"cannot read texture {label}: {oiio.geterror().strip() or 'unsupported format'}")
+        raise ImageError(f"cannot read texture {label}: {_reason(oiio.geterror(), p, label)}")
     hs = header.spec()
     header.close()
     pixels = int(hs.width) * int(hs.height) * max(int(hs.depth), 1)
@@ -82,7 +82,7 @@ def load_alpha(
     config.attribute("oiio:UnassociatedAlpha", 1)
     buf = oiio.ImageBuf(p, 0, 0, config)
     if buf.has_error:
-        raise ImageError(f"cannot read texture {label}: {buf.geterror().strip() or 'unsupported format'}")
+        raise ImageError(f"cannot read texture {label}: {_reason(buf.geterror(), p, label)}")
     spec = buf.spec()
     ch = spec.alpha_channel if channel is None else channel
     if ch >= spec.nchannels:
@@ -100,8 +100,14 @@ def load_alpha(
     else:
         a = np.asarray(buf.get_pixels(oiio.FLOAT)[:, :, ch], np.float32)
     if buf.has_error:
-        raise ImageError(f"cannot decode texture {label}: {buf.geterror().strip()}")
+        raise ImageError(f"cannot decode texture {label}: {_reason(buf.geterror(), p, label)}")
     return Alpha(np.ascontiguousarray(a), True, ch, label, u8)
+
+
+def _reason(message: str, path: str, label: str) -> str:
+    """OpenImageIO's message with the file's path as the caller names it (a temporary
+    folder or a server's work folder says nothing to the sender, and is not theirs to see)."""
+    return message.strip().replace(path, label) or "unsupported format"
 
 
 def load_alpha_bytes(

@@ -16,6 +16,7 @@ from typing import Any
 from fastapi import FastAPI
 
 from microbake import __version__
+from microbake.service.body_limit import JobBodyLimit
 from microbake.service.config import Settings
 from microbake.service.db import Database
 from microbake.service.guard import HostOriginGuard, host_check
@@ -120,6 +121,7 @@ def create_app(
     state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
     state.queue_depth, state.metrics = queue_depth, metrics
     install_handlers(app)
+    app.add_middleware(JobBodyLimit, max_bytes=settings.max_job_body_bytes)
     _install_disk_full_handlers(app)
     if settings.cors_origins:
         from starlette.middleware.cors import CORSMiddleware

@@ -44,6 +44,11 @@ class Settings:
     gc_interval: float
     worker_concurrency: int
     bake_threads: int
+    max_unpacked_bytes: int  # a job's zip members together; a glTF and the files it reads
+    max_zip_members: int
+    max_image_pixels: int  # per texture, from its header, before decoding
+    max_triangles: int  # per omm job, over the primitives baked
+    max_job_body_bytes: int  # the JSON body of POST /v1/jobs
     allowed_hosts: tuple[str, ...] = ()  # Host header values served; () = the bound address's defaults
     cors_origins: tuple[str, ...] = ()  # origins granted CORS (and writes without a token)
     upload_read_timeout: float = 60.0  # seconds an upload may go without sending a byte (408)
@@ -126,4 +131,9 @@ def load_settings(overrides: dict[str, Any] | None = None, env: dict[str, str] |
         upload_read_timeout=float(get("upload_read_timeout", 60.0)),
         max_concurrent_uploads=int(get("max_concurrent_uploads", 64)),
         min_free_bytes=int(get("min_free_bytes", 64 << 20)),
+        max_unpacked_bytes=int(get("max_unpacked_bytes", 1 << 31)),
+        max_zip_members=int(get("max_zip_members", 10_000)),
+        max_image_pixels=int(get("max_image_pixels", 1 << 28)),
+        max_triangles=int(get("max_triangles", 1 << 24)),
+        max_job_body_bytes=int(get("max_job_body_bytes", 1 << 20)),
     )

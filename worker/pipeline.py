@@ -3,8 +3,9 @@
 Each job kind is one function taking the job's input files (already fetched into a work
 folder), its normalised params and a progress callback, and returning the outputs (name,
 bytes, media type, per-artifact stats and validation) plus the job's stats and validation.
-Bad input raises :class:`JobInputError` (the job fails with that message); anything else is
-a bug or a transient fault and is left to the caller.
+Bad input raises :class:`JobInputError`, an :class:`~microbake.errors.InputError` (the job
+fails with that message); anything else is a bug or a transient fault and is left to the
+caller.
 """
 
 from __future__ import annotations
@@ -12,16 +13,18 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
+from microbake import __version__, bary, dmm, images, omm, omm_assets
 from microbake.cancel import CancelToken
+from microbake.errors import InputError, LimitExceeded
 
-__all__ = ["BAKER_VERSION", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
+__all__ = ["BAKER_VERSION", "InputLimits", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
 
 # Part of every cache key: a new baker or codec version never reuses old results.
 BAKER_VERSION = f"microbake-{__version__}-omm2-dispc1"  # omm2: exact ties, no empty .bary
@@ -51,8 +54,58 @@ def media_type_for(filename: str) -> str:
     return _MEDIA.get(PurePosixPath(filename).suffix.lower(), "application/octet-stream")
 
 
-class JobInputError(ValueError):
+class JobInputError(InputError):
     """The job's inputs or params cannot be baked; the message says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class InputLimits:
+    """How large an input may get once unpacked or decoded; each is checked before the
+    allocation it bounds. The defaults are the settings' (service/config.py)."""
+
+    max_unpacked_bytes: int = 1 << 31  # a zip's members together; a glTF and the files it reads
+    max_zip_members: int = 10_000
+    max_image_pixels: int = images.MAX_PIXELS  # per texture, from its header
+    max_triangles: int = omm_assets.MAX_TRIANGLES
+
+    def exceeded(self, e: LimitExceeded) -> JobInputError:
+        """The library's message, plus the setting that raises the limit."""
+        setting = {"max_bytes": "max_unpacked_bytes", "max_pixels": "max_image_pixels"}.get(e.limit, e.limit)
+        return JobInputError(f"{e}; the setting {setting} (MICROBAKE_{setting.upper()}) raises it")
+
+
+def _too_large(what: str, limit: int, setting: str) -> JobInputError:
+    return JobInputError(
+        f"{what}, more than the limit of {limit}; the setting {setting} (MICROBAKE_{setting.upper()}) raises it"
+    )
+
+
+def _extract(archive: Path, name: str, dst_root: Path, limits: InputLimits) -> None:
+    """Every member of a zip under ``dst_root``: at most ``max_zip_members`` members and
+    ``max_unpacked_bytes`` bytes, checked on the declared sizes first and again on the bytes
+    as they are written (a declared size can lie)."""
+    budget = limits.max_unpacked_bytes
+    try:
+        with zipfile.ZipFile(archive) as z:
+            members = [i for i in z.infolist() if not i.is_dir()]
+            if len(members) > limits.max_zip_members:
+                raise _too_large(f"{name}: {len(members)} members", limits.max_zip_members, "max_zip_members")
+            declared = sum(i.file_size for i in members)
+            if declared > budget:
+                raise _too_large(f"{name}: {declared} bytes unpacked", budget, "max_unpacked_bytes")
+            for info in members:
+                dst = _safe_path(dst_root, info.filename)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                with z.open(info) as src, open(dst, "wb") as out:
+                    while chunk := src.read(1 << 20):
+                        budget -= len(chunk)
+                        if budget < 0:
+                            raise _too_large(
+                                f"{name}: more bytes unpacked", limits.max_unpacked_bytes, "max_unpacked_bytes"
+                            )
+                        out.write(chunk)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError) as e:
+        raise JobInputError(f"{name}: not a readable zip archive ({e})") from None
 
 
 @dataclasses.dataclass
@@ -86,8 +139,24 @@ def _safe_path(root: Path, relative: str) -> Path:
     return root.joinpath(*p.parts)
 
 
+def _input_names(text: str, work: Path, files: dict[Path, str]) -> str:
+    """``text`` with every path under the job's work folder written as the input's own name
+    (``scene/leaf.png`` inside a zip, the asset's file name otherwise): a problem or a
+    warning never shows the server's data folder."""
+    for path, name in files.items():
+        text = text.replace(str(path), name)
+    for root in (work / "src", work):
+        text = text.replace(f"{root}{os.sep}", "").replace(str(root), ".")
+    return text
+
+
 def _omm(
-    files: dict[str, Path], names: dict[str, str], params: dict[str, Any], work: Path, progress: Progress
+    files: dict[str, Path],
+    names: dict[str, str],
+    params: dict[str, Any],
+    work: Path,
+    progress: Progress,
+    limits: InputLimits,
 ) -> Result:
     mesh, name = files["mesh"], names["mesh"]
     suffix = PurePosixPath(name).suffix.lower()
@@ -95,16 +164,7 @@ def _omm(
     src.mkdir(exist_ok=True)
     texture = None
     if suffix == ".zip":
-        try:
-            with zipfile.ZipFile(mesh) as z:
-                for info in z.infolist():
-                    if info.is_dir():
-                        continue
-                    dst = _safe_path(src, info.filename)
-                    dst.parent.mkdir(parents=True, exist_ok=True)
-                    dst.write_bytes(z.read(info))
-        except zipfile.BadZipFile:
-            raise JobInputError(f"{name}: not a zip archive") from None
+        _extract(mesh, name, src, limits)
         found = sorted(p for p in src.rglob("*") if p.suffix.lower() in (".gltf", ".glb"))
         if not found:
             raise JobInputError(f"{name}: the archive holds no .gltf or .glb")
@@ -125,6 +185,10 @@ def _omm(
     else:
         raise JobInputError(f"{name}: an omm mesh is a .glb, .gltf, .zip (of a glTF folder) or .obj")
     progress(0.1, "baking")
+
+    def local(text: str) -> str:
+        return _input_names(text, work, {path: name, **({texture: names["texture"]} if texture else {})})
+
     t0 = time.perf_counter()
     try:
         asset = omm_assets.bake_asset(
@@ -147,16 +211,22 @@ def _omm(
             dedup=params["dedup"],
             threads=params.get("_threads", 1),
             progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
+            max_pixels=limits.max_image_pixels,
+            max_bytes=limits.max_unpacked_bytes,
+            max_triangles=limits.max_triangles,
         )
-    except (omm.OmmError, gltf.GltfError, images.ImageError) as e:
-        raise JobInputError(str(e)) from None
+    except LimitExceeded as e:
+        raise JobInputError(local(str(limits.exceeded(e)))) from None
+    except InputError as e:  # every reader's error (OmmError, GltfError, ImageError...)
+        raise JobInputError(local(str(e))) from None
     bake_seconds = time.perf_counter() - t0
     if not asset.primitives:
-        raise JobInputError(f"{name}: nothing to bake ({'; '.join(asset.warnings) or 'no MASK primitive'})")
+        raise JobInputError(local(f"{name}: nothing to bake ({'; '.join(asset.warnings) or 'no MASK primitive'})"))
     progress(0.85, "writing outputs")
     stem = PurePosixPath(name).stem
     stats = asset.stats()
     stats["source"] = name
+    stats["warnings"] = [local(w) for w in stats["warnings"]]
     outputs = []
     if asset.has_omms:
         bary_bytes = asset.to_bary()
@@ -200,8 +270,9 @@ def _dmm(
         files["mesh"].rename(mesh_path)  # the reader goes by the suffix
         try:
             mesh = dmm.read_mesh_triangles(str(mesh_path))
-        except (OSError, ValueError, IndexError) as e:
-            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
+        except InputError as e:
+            reason = _input_names(str(e), mesh_path.parent, {mesh_path: names["mesh"]})
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({reason})") from None
     progress(0.1, "compressing")
     t0 = time.perf_counter()
     try:
@@ -217,7 +288,7 @@ def _dmm(
             threads=params.get("_threads", 1),
             cancel=cancel,
         )
-    except (dmm.DmmError, ValueError) as e:
+    except ValueError as e:  # InputError (DmmError, BaryError, DispC1Error) or a native ValueError
         raise JobInputError(f"{names['bary']}: {e}") from None
     seconds = time.perf_counter() - t0
     validation = _validation(out)
@@ -241,8 +312,9 @@ def _validate(files: dict[str, Path], names: dict[str, str], params: dict[str, A
         files["mesh"].rename(mesh_path)
         try:
             mesh_triangles = len(dmm.read_mesh_triangles(str(mesh_path)))
-        except (OSError, ValueError, IndexError) as e:
-            raise JobInputError(f"{names['mesh']}: not a usable mesh ({e})") from None
+        except InputError as e:
+            reason = _input_names(str(e), mesh_path.parent, {mesh_path: names["mesh"]})
+            raise JobInputError(f"{names['mesh']}: not a usable mesh ({reason})") from None
         bary_triangles: int | None = None
         if v["valid"]:
             f = bary.from_bytes(data)
@@ -262,16 +334,19 @@ def run_pipeline(
     params: dict[str, Any],
     work: Path,
     progress: Progress,
+    limits: InputLimits | None = None,
     cancel: CancelToken | None = None,
 ) -> Result:
     """``files``: input role -> local path (glTF side files as ``files/<relative uri>``);
-    ``names``: role -> the asset's file name. ``cancel`` stops a running native bake (the omm
-    bake also stops when ``progress`` raises); either way ``microbake.errors.Canceled`` or
-    the progress callback's exception comes out."""
+    ``names``: role -> the asset's file name; ``limits``: how large inputs may get.
+    ``cancel`` stops a running native bake (the omm bake also stops when ``progress``
+    raises); either way ``microbake.errors.Canceled`` or the progress callback's exception
+    comes out."""
+    limits = limits or InputLimits()
     if kind == "omm":
         if "mesh" not in files:
             raise JobInputError("an omm job needs inputs.mesh")
-        return _omm(files, names, params, work, progress)
+        return _omm(files, names, params, work, progress, limits)
     if kind == "dmm-compress":
         if "bary" not in files:
             raise JobInputError("a dmm-compress job needs inputs.bary")

@@ -113,5 +113,5 @@ def test_a_canceled_token_stops_a_dmm_compress_in_the_pipeline(tmp_path: Path) -
             params,
             tmp_path,
             lambda p, s: None,
-            token,
+            cancel=token,
         )

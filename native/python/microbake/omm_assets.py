@@ -6,7 +6,9 @@ times baseColorFactor's alpha, through the TEXCOORD set the texture names (or it
 KHR_texture_transform override), with the transform applied, the sampler's wrap modes and
 filter, and the material's alphaCutoff (default 0.5) compared with glTF's ">=". v = 0 is
 the image's top row. OBJ: v = 0 is the bottom row (OBJ's convention), so v is flipped;
-the texture comes separately; defaults are cutoff 0.5 and ">".
+the texture comes separately (``mtllib`` is never followed, so an OBJ names no file we
+read); defaults are cutoff 0.5 and ">". A glTF's uris resolve inside its folder only
+(:func:`microbake.gltf.resolve_uri`).
 
 Outputs: the input glTF with ``EXT_mesh_opacity_micromap`` added (.gltf or .glb), a
 ``.bary`` (one group per baked primitive), the raw API arrays, a PNG preview, stats.
@@ -27,9 +29,11 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake import _native, gltf, images, omm
+from microbake.errors import LimitExceeded
 
 __all__ = [
     "EXTENSION",
+    "MAX_TRIANGLES",
     "AssetBake",
     "BakedPrimitive",
     "bake_asset",
@@ -39,6 +43,7 @@ __all__ = [
 ]
 
 EXTENSION = "EXT_mesh_opacity_micromap"
+MAX_TRIANGLES = 1 << 24  # default of bake_asset's and read_obj's max_triangles
 _WRAP = {10497: "wrap", 33071: "clamp", 33648: "mirror"}
 _NEAREST_FILTERS = {9728, 9984, 9986}  # NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR
 
@@ -126,6 +131,7 @@ class AssetBake:
             [bytearray(b) for b in self.document.buffers],
             self.document.base,
             self.document.name,
+            self.document.max_bytes,
         )
         root = doc.json.setdefault("extensions", {}).setdefault(EXTENSION, {})
         micromaps = root.setdefault("micromaps", [])
@@ -177,8 +183,11 @@ class AssetBake:
         raise omm.OmmError(f"cannot write {p}: the output must end in .gltf, .glb or .bary")
 
 
-def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
-    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's)."""
+def read_obj(
+    path: str | os.PathLike[str], *, max_triangles: int = MAX_TRIANGLES
+) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
+    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's).
+    More than ``max_triangles`` triangles: :class:`~microbake.errors.LimitExceeded`."""
     vts: list[tuple[float, float]] = []
     tris: list[tuple[int, int, int]] = []
     missing = False
@@ -200,10 +209,15 @@ def read_obj(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.uint32], npt.
                         missing = True
                         corner.append(0)
                         continue
-                    k = int(fields[1])
+                    try:
+                        k = int(fields[1])
+                    except ValueError:
+                        raise omm.OmmError(f"{path}:{lineno}: {c!r} is not a v/vt index") from None
                     corner.append(k - 1 if k > 0 else len(vts) + k)
                 for i in range(1, len(corner) - 1):  # fan
                     tris.append((corner[0], corner[i], corner[i + 1]))
+                if len(tris) > max_triangles:
+                    raise _too_many(path, max_triangles)
     if missing or not vts:
         raise omm.OmmError(f"{path}: the mesh has no texture coordinates (faces need v/vt indices)")
     uv = np.array(vts, np.float32)
@@ -244,6 +258,9 @@ def bake_asset(
     dedup: bool = True,
     threads: int = 1,
     progress: Callable[[float, int, str], None] | None = None,
+    max_pixels: int = images.MAX_PIXELS,
+    max_bytes: int = gltf.MAX_BYTES,
+    max_triangles: int = MAX_TRIANGLES,
 ) -> AssetBake:
     """Bakes every eligible primitive of a glTF/GLB, or an OBJ with ``texture``.
 
@@ -251,6 +268,9 @@ def bake_asset(
     ``cutoff`` / ``compare`` / ``filter`` / ``address`` override what the file says.
     ``progress(done, total, what)``: ``done`` primitives of ``total`` (fractional while one
     bakes, from the baker's own counters), ``what`` the primitive.
+    Limits, each checked before the allocation it bounds (:class:`~microbake.errors.LimitExceeded`):
+    ``max_pixels`` per texture (from its header), ``max_bytes`` read from the glTF and its
+    files, ``max_triangles`` over the primitives baked.
     """
     path = Path(mesh)
     if level is not None and not 0 <= level <= omm.MAX_LEVEL:
@@ -275,8 +295,8 @@ def bake_asset(
     if path.suffix.lower() == ".obj":
         if texture is None:
             raise omm.OmmError(f"{path}: an OBJ needs --texture (the alpha image)")
-        idx, uv = read_obj(path)
-        a = images.load_alpha(texture)
+        idx, uv = read_obj(path, max_triangles=max_triangles)
+        a = images.load_alpha(texture, max_pixels=max_pixels)
         if not a.has_alpha:
             warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
         # one 8-bit image: its bytes, compared with the cutoff exactly
@@ -316,7 +336,7 @@ def bake_asset(
 
     if path.suffix.lower() not in (".gltf", ".glb"):
         raise omm.OmmError(f"{path}: meshes are .gltf, .glb or .obj")
-    doc = gltf.load(path)
+    doc = gltf.load(path, max_bytes=max_bytes)
     js = doc.json
     jobs: list[tuple[int, int, dict[str, Any], dict[str, Any]]] = []
     for mi, m in enumerate(js.get("meshes", [])):
@@ -335,6 +355,12 @@ def bake_asset(
                 warnings.append(f"{where}: mode {prim.get('mode')} is not TRIANGLES; skipped")
                 continue
             jobs.append((mi, pi, prim, mat))
+    triangles = 0
+    for _mi, _pi, prim, _mat in jobs:  # from the JSON: before any accessor is read
+        ref = prim["indices"] if "indices" in prim else prim.get("attributes", {}).get("POSITION")
+        triangles += js["accessors"][ref]["count"] // 3 if ref is not None else 0
+    if triangles > max_triangles:
+        raise _too_many(path, max_triangles)
     if not jobs:
         warnings.append(f"{path}: no primitive with alphaMode MASK" + ("" if include_blend else " (BLEND skipped)"))
     cache: dict[tuple[int, int | None], images.Alpha] = {}
@@ -349,13 +375,13 @@ def bake_asset(
         tt = (tex_ref or {}).get("extensions", {}).get("KHR_texture_transform", {})
         set_index = int(tt.get("texCoord", (tex_ref or {}).get("texCoord", 0)))
         attr = f"TEXCOORD_{set_index}"
-        if attr not in prim["attributes"]:
+        if attr not in prim.get("attributes", {}):
             raise omm.OmmError(f"{path}: {where} has no {attr} (no UVs to bake over)")
-        uv = np.asarray(doc.accessor(prim["attributes"][attr]), np.float32).reshape(-1, 2)
+        uv = np.asarray(doc.accessor(prim["attributes"][attr], "VEC2"), np.float32).reshape(-1, 2)
         if tt:
             uv = _texture_transform(uv, tt)
         if "indices" in prim:
-            flat = np.asarray(doc.accessor(prim["indices"]), np.int64).reshape(-1)
+            flat = np.asarray(doc.accessor(prim["indices"], "SCALAR"), np.int64).reshape(-1)
         else:
             flat = np.arange(len(uv), dtype=np.int64)
         idx = flat[: len(flat) // 3 * 3].reshape(-1, 3).astype(np.uint32)
@@ -377,10 +403,10 @@ def bake_asset(
             if key not in cache:
                 on_disk = doc.image_file(t["source"])
                 if on_disk is not None:
-                    cache[key] = images.load_alpha(on_disk)
+                    cache[key] = images.load_alpha(on_disk, max_pixels=max_pixels)
                 else:
                     data, suffix, name = doc.image(t["source"])
-                    cache[key] = images.load_alpha_bytes(data, suffix, name)
+                    cache[key] = images.load_alpha_bytes(data, suffix, name, max_pixels=max_pixels)
             a = cache[key]
             tex_name = a.source
             if not a.has_alpha and mat.get("alphaMode") == "MASK":
@@ -434,6 +460,12 @@ def bake_asset(
     if progress:
         progress(len(jobs), len(jobs), "done")
     return AssetBake(path, "gltf", doc, baked, warnings)
+
+
+def _too_many(path: Any, max_triangles: int) -> LimitExceeded:
+    return LimitExceeded(
+        f"{path}: more than the limit of {max_triangles} triangles (max_triangles)", "max_triangles", max_triangles
+    )
 
 
 def _within(

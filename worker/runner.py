@@ -20,7 +20,6 @@ import socket
 import tempfile
 import threading
 import time
-import traceback
 from pathlib import Path
 from typing import Any
 
@@ -220,8 +219,11 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
             detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
             _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))
             return "timed out"
-        tb = traceback.format_exception_only(type(e), e)[-1].strip()
-        _finish(db, job_id, me, "failed", _problem("Internal error while baking", tb, 500))
+        # the message may hold server paths (issue 11, item 4): the log gets it, the problem
+        # only the exception's type
+        log.exception("job %s: internal error while baking", job_id)
+        detail = f"an unexpected {type(e).__name__} in the worker (its log has the details, job {job_id})"
+        _finish(db, job_id, me, "failed", _problem("Internal error while baking", detail, 500))
         return "failed (internal)"
     finally:
         stop.set()

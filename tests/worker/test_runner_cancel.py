@@ -115,3 +115,21 @@ def test_a_canceled_token_stops_a_dmm_compress_in_the_pipeline(tmp_path: Path) -
             lambda p, s: None,
             cancel=token,
         )
+
+
+def test_an_internal_error_names_no_server_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from microbake.worker import runner
+
+    settings, db, store = _service(tmp_path)
+    job = _slow_omm_job(tmp_path, db, store)
+    secret = str(settings.data_dir / "work" / "secret.bin")
+
+    def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise RuntimeError(f"cannot read {secret}")  # a bug whose message holds a server path
+
+    monkeypatch.setattr(runner, "run_pipeline", broken)
+    assert run_job(job, settings, db, store) == "failed (internal)"
+    with db.session() as s:
+        err = s.get(Job, job).error
+    assert err["status"] == 500 and "RuntimeError" in err["detail"]
+    assert str(settings.data_dir) not in err["detail"] and str(tmp_path) not in err["detail"]

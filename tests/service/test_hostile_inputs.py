@@ -133,3 +133,40 @@ def test_a_failing_jobs_problem_names_inputs_not_server_paths(svc: Service, tmp_
             assert done["status"] == "failed" and name in detail, done
             for leak in (str(svc.data), "/tmp", "/work", "job-", "microbake-img"):
                 assert leak not in detail, (leak, detail)
+
+
+BAD = Path(__file__).resolve().parents[3] / "shared" / "assets" / "bad"
+
+
+@pytest.mark.parametrize("asset", sorted(p.name for p in BAD.iterdir() if p.is_dir()))
+def test_the_shared_bad_assets_never_get_a_5xx(svc: Service, tmp_path: Path, asset: str) -> None:
+    # every job kind that takes a mesh or a file, with the bad asset in each role: the answer
+    # and the job's problem are 4xx (or the job succeeds), never a server fault
+    import numpy as np
+
+    from microbake import images
+
+    from ..dmm_fixtures import displacement_bary
+
+    mesh = next(p for p in (BAD / asset).iterdir() if p.suffix.lower() in (".obj", ".stl", ".ply", ".gltf", ".glb"))
+    bary_file = tmp_path / "disp.bary"
+    bary_file.write_bytes(displacement_bary(w=1, h=1, level=2, with_indices=False)[0])
+    png = tmp_path / "alpha.png"
+    images.save_png(png, np.dstack([np.zeros((8, 8, 3), np.uint8), np.tile(np.arange(8, dtype=np.uint8) * 32, (8, 1))]))
+    with svc.client() as c:
+        m, b, t = upload(c, mesh)["sha256"], upload(c, bary_file)["sha256"], upload(c, png)["sha256"]
+        jobs = [
+            ("omm", {"mesh": m, "texture": t}, {"level": 2}),
+            ("dmm-compress", {"bary": b, "mesh": m}, {}),
+            ("validate", {"bary": m}, {}),
+            ("validate", {"bary": b, "mesh": m}, {}),
+        ]
+        for kind, inputs, params in jobs:
+            r = c.post("/v1/jobs", json={"kind": kind, "inputs": inputs, "params": params})
+            assert r.status_code < 500, (kind, r.text)
+            if r.status_code >= 400:
+                continue
+            j = wait_job(c, r.json()["id"])
+            assert j["status"] in ("succeeded", "failed"), j
+            if j["status"] == "failed":
+                assert j["error"]["status"] < 500, (asset, kind, j["error"])

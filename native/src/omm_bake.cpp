@@ -582,6 +582,62 @@ class Exact {
     return seen == 1 ? 1 : seen == 2 ? 0 : 2;  // (seen 0: no texel at all - cannot happen)
   }
 
+  // A cheap superset bound of the bilinear alpha over the closed triangle, when it touches at
+  // most kBoxCells cells of the centre grid. Per row of cells, a padded superset of the
+  // triangle's x range in that row (its corners there and its edges' crossings of the row's
+  // lines) is split at the centre lines: each piece is an axis-aligned rectangle inside one
+  // cell, where f = q0 + b x + c y + d x y has its extremes at the rectangle's corners (f is
+  // linear along each side). A corner value counts only when it is farther from the cutoff
+  // than its rounding (band()), so its side is exact; false (acc untouched) when the triangle
+  // is larger or a corner is that close - then range() decides. So this proves uniform only
+  // what is uniform, and never makes a state unknown that range() would prove.
+  static constexpr int kBoxCells = 16;
+  bool box(P2 a, P2 b, P2 c, Acc& acc) const {
+    const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
+    const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
+    const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
+    if (!((i1 - i0 + 1) * (j1 - j0 + 1) <= kBoxCells)) return false;  // (and NaN)
+    const double mag = std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1);
+    const double pad = 1e-9 * (1.0 + mag);
+    const P2 v[3] = {a, b, c};
+    double lo = INFINITY, hi = -INFINITY;
+    for (double cj = j0; cj <= j1; cj += 1.0) {
+      const double ya = std::max(y0, cj + 0.5), yb = std::min(y1, cj + 1.5);
+      // the triangle's x range over y in [ya, yb], padded outwards
+      double xl = INFINITY, xr = -INFINITY;
+      for (int e = 0; e < 3; ++e) {
+        const P2 p = v[e], q = v[(e + 1) % 3];
+        if (p.y >= ya && p.y <= yb) xl = std::min(xl, p.x), xr = std::max(xr, p.x);
+        if (p.y == q.y) continue;
+        for (const double Y : {ya, yb})
+          if ((Y > p.y) != (Y > q.y)) {
+            const double X = p.x + (Y - p.y) * ((q.x - p.x) / (q.y - p.y));
+            xl = std::min(xl, X), xr = std::max(xr, X);
+          }
+      }
+      if (!(xl <= xr)) return false;  // (cannot happen: the row holds a part of the triangle)
+      xl = std::max(x0, xl - pad), xr = std::min(x1, xr + pad);
+      const double ka = ffloor(xl - 0.5), kb2 = ffloor(xr - 0.5);
+      double q[4];
+      for (double ci = ka; ci <= kb2; ci += 1.0) {
+        quad(int64_t(ci), int64_t(cj), q);
+        const double kb = q[1] - q[0], kc = q[2] - q[0], kd = q[0] - q[1] - q[2] + q[3];
+        const double bnd = band(q, mag);
+        const double xa = std::max(xl, ci + 0.5) - (ci + 0.5), xb = std::min(xr, ci + 1.5) - (ci + 0.5);
+        const double ry0 = ya - (cj + 0.5), ry1 = yb - (cj + 0.5);
+        const double w[4] = {q[0] + kb * xa + kc * ry0 + kd * xa * ry0, q[0] + kb * xb + kc * ry0 + kd * xb * ry0,
+                             q[0] + kb * xa + kc * ry1 + kd * xa * ry1, q[0] + kb * xb + kc * ry1 + kd * xb * ry1};
+        for (const double z : w) {
+          if (!(std::abs(z - C_) > bnd)) return false;
+          lo = std::min(lo, z), hi = std::max(hi, z);
+        }
+      }
+    }
+    acc.take(lo);
+    acc.take(hi);
+    return true;
+  }
+
   // The sign of (alpha - cutoff) at one point (nearest: the texel floor() picks): -1, 0, 1,
   // or 2 when it cannot be decided exactly.
   int side(P2 p, UV uv) const {
@@ -1000,9 +1056,18 @@ class TriangleBaker {
     int s = -1;
     const UV uv[3] = {a, b, c};
     for (size_t m = 0; m < tex_.size(); ++m) {
-      Acc acc;
-      exact_[m].range(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), uv, acc);
-      s = combine(s, acc.ambiguous ? 2 : classify(acc.lo, acc.hi, tex_[m].cutoff()));
+      const P2 pa = texel_point(a, tex_[m]), pb = texel_point(b, tex_[m]), pc = texel_point(c, tex_[m]);
+      int st = 2;
+      if (opt_.filter == Filter::Linear) {  // the box bound first: it ends most small proven ones
+        Acc box;
+        if (exact_[m].box(pa, pb, pc, box)) st = classify(box.lo, box.hi, tex_[m].cutoff());
+      }
+      if (st == 2) {
+        Acc acc;
+        exact_[m].range(pa, pb, pc, uv, acc);
+        st = acc.ambiguous ? 2 : classify(acc.lo, acc.hi, tex_[m].cutoff());
+      }
+      s = combine(s, st);
       if (s == 2) return 2;
     }
     return s;

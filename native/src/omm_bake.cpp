@@ -583,56 +583,85 @@ class Exact {
   }
 
   // A cheap superset bound of the bilinear alpha over the closed triangle, when it touches at
-  // most kBoxCells cells of the centre grid. Per row of cells, a padded superset of the
-  // triangle's x range in that row (its corners there and its edges' crossings of the row's
-  // lines) is split at the centre lines: each piece is an axis-aligned rectangle inside one
-  // cell, where f = q0 + b x + c y + d x y has its extremes at the rectangle's corners (f is
-  // linear along each side). A corner value counts only when it is farther from the cutoff
-  // than its rounding (band()), so its side is exact; false (acc untouched) when the triangle
-  // is larger or a corner is that close - then range() decides. So this proves uniform only
-  // what is uniform, and never makes a state unknown that range() would prove.
-  static constexpr int kBoxCells = 16;
+  // most kBoxCells cells of the centre grid. Per row of cells (between centre lines Y = j +
+  // 1/2), a padded superset [xl, xr] of the triangle's x range in that row (its corners there
+  // and its edges' crossings of the row's lines), split at the centre lines, is a set of
+  // axis-aligned rectangles each inside one cell, where f = q0 + b x + c y + d x y has its
+  // extremes at the rectangle's corners (f is linear along each side). Those corners are xl,
+  // xr and the centre lines between, on the row's two lines: along a centre line f is the
+  // texels' linear interpolation in y, and in between the interpolation of those in x. A
+  // value counts only when it is farther from the cutoff than its rounding (band()), so its
+  // side is exact; false (acc untouched) when the triangle is larger or a value is that close
+  // - then range() decides. So this proves uniform only what is uniform, and never makes a
+  // state unknown that range() would prove.
+  static constexpr int kBoxCells = 144;
   bool box(P2 a, P2 b, P2 c, Acc& acc) const {
     const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
     const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
     const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
     if (!((i1 - i0 + 1) * (j1 - j0 + 1) <= kBoxCells)) return false;  // (and NaN)
+    const int ny = int(j1 - j0) + 1;
     const double mag = std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1);
     const double pad = 1e-9 * (1.0 + mag);
     const P2 v[3] = {a, b, c};
-    double lo = INFINITY, hi = -INFINITY;
-    for (double cj = j0; cj <= j1; cj += 1.0) {
-      const double ya = std::max(y0, cj + 0.5), yb = std::min(y1, cj + 1.5);
-      // the triangle's x range over y in [ya, yb], padded outwards
-      double xl = INFINITY, xr = -INFINITY;
+    // the triangle's x extent on the inner lines Y = j0 + k + 1/2, k = 1 .. ny - 1
+    double ll[kBoxCells + 1], lr[kBoxCells + 1];
+    if (ny > 1) {
+      double slope[3];
       for (int e = 0; e < 3; ++e) {
         const P2 p = v[e], q = v[(e + 1) % 3];
-        if (p.y >= ya && p.y <= yb) xl = std::min(xl, p.x), xr = std::max(xr, p.x);
-        if (p.y == q.y) continue;
-        for (const double Y : {ya, yb})
-          if ((Y > p.y) != (Y > q.y)) {
-            const double X = p.x + (Y - p.y) * ((q.x - p.x) / (q.y - p.y));
-            xl = std::min(xl, X), xr = std::max(xr, X);
-          }
+        slope[e] = p.y != q.y ? (q.x - p.x) / (q.y - p.y) : 0.0;
       }
-      if (!(xl <= xr)) return false;  // (cannot happen: the row holds a part of the triangle)
-      xl = std::max(x0, xl - pad), xr = std::min(x1, xr + pad);
-      const double ka = ffloor(xl - 0.5), kb2 = ffloor(xr - 0.5);
-      double q[4];
-      for (double ci = ka; ci <= kb2; ci += 1.0) {
-        quad(int64_t(ci), int64_t(cj), q);
-        const double kb = q[1] - q[0], kc = q[2] - q[0], kd = q[0] - q[1] - q[2] + q[3];
-        const double bnd = band(q, mag);
-        const double xa = std::max(xl, ci + 0.5) - (ci + 0.5), xb = std::min(xr, ci + 1.5) - (ci + 0.5);
-        const double ry0 = ya - (cj + 0.5), ry1 = yb - (cj + 0.5);
-        const double w[4] = {q[0] + kb * xa + kc * ry0 + kd * xa * ry0, q[0] + kb * xb + kc * ry0 + kd * xb * ry0,
-                             q[0] + kb * xa + kc * ry1 + kd * xa * ry1, q[0] + kb * xb + kc * ry1 + kd * xb * ry1};
-        for (const double z : w) {
-          if (!(std::abs(z - C_) > bnd)) return false;
-          lo = std::min(lo, z), hi = std::max(hi, z);
+      for (int k = 1; k < ny; ++k) {
+        const double Y = j0 + k + 0.5;
+        double l = INFINITY, r = -INFINITY;
+        for (int e = 0; e < 3; ++e) {
+          const P2 p = v[e], q = v[(e + 1) % 3];
+          if ((Y > p.y) != (Y > q.y)) {
+            const double X = p.x + (Y - p.y) * slope[e];
+            l = std::min(l, X), r = std::max(r, X);
+          }
         }
+        ll[k] = l, lr[k] = r;
       }
     }
+    const bool u8 = t_.max_abs() >= 0;
+    double lo = INFINITY, hi = -INFINITY, big = u8 ? t_.max_abs() : std::abs(C_);
+    double g0[kBoxCells + 2], g1[kBoxCells + 2];  // per column: f on the row's two lines
+    for (int r = 0; r < ny; ++r) {
+      const double cj = j0 + r;
+      const double ya = r == 0 ? y0 : cj + 0.5, yb = r == ny - 1 ? y1 : cj + 1.5;
+      double xl = INFINITY, xr = -INFINITY;
+      for (const P2& w : v)
+        if (w.y >= ya && w.y <= yb) xl = std::min(xl, w.x), xr = std::max(xr, w.x);
+      if (r > 0) xl = std::min(xl, ll[r]), xr = std::max(xr, lr[r]);
+      if (r + 1 < ny) xl = std::min(xl, ll[r + 1]), xr = std::max(xr, lr[r + 1]);
+      if (!(xl <= xr)) return false;  // (cannot happen: every row holds a part of the triangle)
+      xl = std::max(x0, xl - pad), xr = std::min(x1, xr + pad);
+      const double ka = ffloor(xl - 0.5), kb = ffloor(xr - 0.5);
+      const double ry0 = ya - (cj + 0.5), ry1 = yb - (cj + 0.5);
+      const int n = int(kb - ka) + 2;  // columns ka .. kb + 1
+      const int64_t jj = int64_t(cj), ia = int64_t(ka);
+      const bool inside = ia >= 0 && jj >= 0 && ia + n <= int64_t(t_.width()) && jj + 1 < int64_t(t_.height());
+      for (int m = 0; m < n; ++m) {
+        double t0, t1;
+        if (inside)
+          t0 = t_.at(size_t(ia + m), size_t(jj)), t1 = t_.at(size_t(ia + m), size_t(jj) + 1);
+        else
+          t0 = t_.texel(ia + m, jj), t1 = t_.texel(ia + m, jj + 1);
+        if (!u8) big = std::max({big, std::abs(t0), std::abs(t1)});
+        g0[m] = t0 + (t1 - t0) * ry0, g1[m] = t0 + (t1 - t0) * ry1;
+      }
+      const double fl = xl - (ka + 0.5), fr = xr - (kb + 0.5);
+      const double e[4] = {g0[0] + (g0[1] - g0[0]) * fl, g1[0] + (g1[1] - g1[0]) * fl,
+                           g0[n - 2] + (g0[n - 1] - g0[n - 2]) * fr, g1[n - 2] + (g1[n - 1] - g1[n - 2]) * fr};
+      double rl = std::min({e[0], e[1], e[2], e[3]}), rh = std::max({e[0], e[1], e[2], e[3]});
+      for (int m = 1; m + 1 < n; ++m) rl = std::min({rl, g0[m], g1[m]}), rh = std::max({rh, g0[m], g1[m]});
+      lo = std::min(lo, rl), hi = std::max(hi, rh);
+      if (lo < C_ && hi > C_) return false;  // both sides: range() decides
+    }
+    const double bnd = 1e-11 * big * (1.0 + mag);
+    if (!(std::abs(lo - C_) > bnd) || !(std::abs(hi - C_) > bnd)) return false;
     acc.take(lo);
     acc.take(hi);
     return true;

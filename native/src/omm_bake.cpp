@@ -426,6 +426,9 @@ class Texture {
   // The largest magnitude of a texel, the border and the cutoff (UNORM8), or -1 (floats).
   double max_abs() const { return max_abs_; }
 
+  const uint8_t* texels_u8() const { return img_.alpha_u8; }  // or null (float texels)
+  const float* texels_f32() const { return img_.alpha; }
+
   // The texel at valid indices x, y.
   double at(size_t x, size_t y) const {
     const size_t i = y * img_.width + x;
@@ -596,67 +599,83 @@ class Exact {
   // state unknown that range() would prove.
   static constexpr int kBoxCells = 144;
   bool box(P2 a, P2 b, P2 c, Acc& acc) const {
-    const double x0 = std::min({a.x, b.x, c.x}), x1 = std::max({a.x, b.x, c.x});
-    const double y0 = std::min({a.y, b.y, c.y}), y1 = std::max({a.y, b.y, c.y});
+    const double x0 = std::min(std::min(a.x, b.x), c.x), x1 = std::max(std::max(a.x, b.x), c.x);
+    const double y0 = std::min(std::min(a.y, b.y), c.y), y1 = std::max(std::max(a.y, b.y), c.y);
     const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
     if (!((i1 - i0 + 1) * (j1 - j0 + 1) <= kBoxCells)) return false;  // (and NaN)
     const int ny = int(j1 - j0) + 1;
     const double mag = std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1);
     const double pad = 1e-9 * (1.0 + mag);
     const P2 v[3] = {a, b, c};
-    // the triangle's x extent on the inner lines Y = j0 + k + 1/2, k = 1 .. ny - 1
-    double ll[kBoxCells + 1], lr[kBoxCells + 1];
-    if (ny > 1) {
-      double slope[3];
+    double slope[3] = {0, 0, 0};
+    if (ny > 1)
       for (int e = 0; e < 3; ++e) {
-        const P2 p = v[e], q = v[(e + 1) % 3];
-        slope[e] = p.y != q.y ? (q.x - p.x) / (q.y - p.y) : 0.0;
+        const P2 p = v[e], q = v[e == 2 ? 0 : e + 1];
+        if (p.y != q.y) slope[e] = (q.x - p.x) / (q.y - p.y);
       }
-      for (int k = 1; k < ny; ++k) {
-        const double Y = j0 + k + 0.5;
-        double l = INFINITY, r = -INFINITY;
-        for (int e = 0; e < 3; ++e) {
-          const P2 p = v[e], q = v[(e + 1) % 3];
-          if ((Y > p.y) != (Y > q.y)) {
-            const double X = p.x + (Y - p.y) * slope[e];
-            l = std::min(l, X), r = std::max(r, X);
-          }
+    // the triangle's x extent on line Y = j0 + k + 1/2 (0 < k < ny)
+    auto line = [&](int k, double& l, double& r) {
+      const double Y = j0 + k + 0.5;
+      l = INFINITY, r = -INFINITY;
+      for (int e = 0; e < 3; ++e) {
+        const P2 p = v[e], q = v[e == 2 ? 0 : e + 1];
+        if ((Y > p.y) != (Y > q.y)) {
+          const double X = p.x + (Y - p.y) * slope[e];
+          l = std::min(l, X), r = std::max(r, X);
         }
-        ll[k] = l, lr[k] = r;
       }
-    }
-    const bool u8 = t_.max_abs() >= 0;
+    };
+    const uint8_t* const u8 = t_.texels_u8();
+    const float* const f32 = t_.texels_f32();
+    const size_t w = t_.width();
     double lo = INFINITY, hi = -INFINITY, big = u8 ? t_.max_abs() : std::abs(C_);
-    double g0[kBoxCells + 2], g1[kBoxCells + 2];  // per column: f on the row's two lines
+    double tl = INFINITY, tr = -INFINITY;  // the row's top line (none in the first row)
     for (int r = 0; r < ny; ++r) {
       const double cj = j0 + r;
       const double ya = r == 0 ? y0 : cj + 0.5, yb = r == ny - 1 ? y1 : cj + 1.5;
-      double xl = INFINITY, xr = -INFINITY;
-      for (const P2& w : v)
-        if (w.y >= ya && w.y <= yb) xl = std::min(xl, w.x), xr = std::max(xr, w.x);
-      if (r > 0) xl = std::min(xl, ll[r]), xr = std::max(xr, lr[r]);
-      if (r + 1 < ny) xl = std::min(xl, ll[r + 1]), xr = std::max(xr, lr[r + 1]);
+      double bl = INFINITY, br = -INFINITY;  // its bottom line (none in the last row)
+      if (r + 1 < ny) line(r + 1, bl, br);
+      double xl = std::min(tl, bl), xr = std::max(tr, br);
+      for (const P2& p : v)
+        if (p.y >= ya && p.y <= yb) xl = std::min(xl, p.x), xr = std::max(xr, p.x);
+      tl = bl, tr = br;
       if (!(xl <= xr)) return false;  // (cannot happen: every row holds a part of the triangle)
       xl = std::max(x0, xl - pad), xr = std::min(x1, xr + pad);
       const double ka = ffloor(xl - 0.5), kb = ffloor(xr - 0.5);
       const double ry0 = ya - (cj + 0.5), ry1 = yb - (cj + 0.5);
       const int n = int(kb - ka) + 2;  // columns ka .. kb + 1
       const int64_t jj = int64_t(cj), ia = int64_t(ka);
-      const bool inside = ia >= 0 && jj >= 0 && ia + n <= int64_t(t_.width()) && jj + 1 < int64_t(t_.height());
-      for (int m = 0; m < n; ++m) {
+      const bool inside = ia >= 0 && jj >= 0 && ia + n <= int64_t(w) && jj + 1 < int64_t(t_.height());
+      auto column = [&](int m, double& g0, double& g1) {
         double t0, t1;
-        if (inside)
-          t0 = t_.at(size_t(ia + m), size_t(jj)), t1 = t_.at(size_t(ia + m), size_t(jj) + 1);
-        else
+        if (inside && u8) {
+          const uint8_t* p = u8 + size_t(jj) * w + size_t(ia + m);
+          t0 = p[0], t1 = p[w];
+        } else if (inside) {
+          const float* p = f32 + size_t(jj) * w + size_t(ia + m);
+          t0 = p[0], t1 = p[w];
+          big = std::max(big, std::max(std::abs(t0), std::abs(t1)));
+        } else {
           t0 = t_.texel(ia + m, jj), t1 = t_.texel(ia + m, jj + 1);
-        if (!u8) big = std::max({big, std::abs(t0), std::abs(t1)});
-        g0[m] = t0 + (t1 - t0) * ry0, g1[m] = t0 + (t1 - t0) * ry1;
+          if (!u8) big = std::max(big, std::max(std::abs(t0), std::abs(t1)));
+        }
+        g0 = t0 + (t1 - t0) * ry0, g1 = t0 + (t1 - t0) * ry1;
+      };
+      // f at the row's corners xl, xr, and along the centre lines between
+      double a0, a1, b0, b1;
+      column(0, a0, a1);
+      column(1, b0, b1);
+      const double fl = xl - (ka + 0.5);
+      double rl = std::min(a0 + (b0 - a0) * fl, a1 + (b1 - a1) * fl);
+      double rh = std::max(a0 + (b0 - a0) * fl, a1 + (b1 - a1) * fl);
+      for (int m = 2; m < n; ++m) {
+        rl = std::min(rl, std::min(b0, b1)), rh = std::max(rh, std::max(b0, b1));
+        a0 = b0, a1 = b1;
+        column(m, b0, b1);
       }
-      const double fl = xl - (ka + 0.5), fr = xr - (kb + 0.5);
-      const double e[4] = {g0[0] + (g0[1] - g0[0]) * fl, g1[0] + (g1[1] - g1[0]) * fl,
-                           g0[n - 2] + (g0[n - 1] - g0[n - 2]) * fr, g1[n - 2] + (g1[n - 1] - g1[n - 2]) * fr};
-      double rl = std::min({e[0], e[1], e[2], e[3]}), rh = std::max({e[0], e[1], e[2], e[3]});
-      for (int m = 1; m + 1 < n; ++m) rl = std::min({rl, g0[m], g1[m]}), rh = std::max({rh, g0[m], g1[m]});
+      const double fr = xr - (kb + 0.5);
+      const double e0 = a0 + (b0 - a0) * fr, e1 = a1 + (b1 - a1) * fr;
+      rl = std::min(rl, std::min(e0, e1)), rh = std::max(rh, std::max(e0, e1));
       lo = std::min(lo, rl), hi = std::max(hi, rh);
       if (lo < C_ && hi > C_) return false;  // both sides: range() decides
     }

@@ -1100,22 +1100,25 @@ class TriangleBaker {
     return s;
   }
 
+  // The state the box bound (Exact::box) proves in every texture, or 2.
+  int box(UV a, UV b, UV c) const {
+    int s = -1;
+    for (size_t m = 0; m < tex_.size(); ++m) {
+      Acc acc;
+      if (!exact_[m].box(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), acc)) return 2;
+      s = combine(s, classify(acc.lo, acc.hi, tex_[m].cutoff()));
+      if (s == 2) return 2;
+    }
+    return s;
+  }
+
   int exact(UV a, UV b, UV c) {
     int s = -1;
     const UV uv[3] = {a, b, c};
     for (size_t m = 0; m < tex_.size(); ++m) {
-      const P2 pa = texel_point(a, tex_[m]), pb = texel_point(b, tex_[m]), pc = texel_point(c, tex_[m]);
-      int st = 2;
-      if (opt_.filter == Filter::Linear) {  // the box bound first: it ends most small proven ones
-        Acc box;
-        if (exact_[m].box(pa, pb, pc, box)) st = classify(box.lo, box.hi, tex_[m].cutoff());
-      }
-      if (st == 2) {
-        Acc acc;
-        exact_[m].range(pa, pb, pc, uv, acc);
-        st = acc.ambiguous ? 2 : classify(acc.lo, acc.hi, tex_[m].cutoff());
-      }
-      s = combine(s, st);
+      Acc acc;
+      exact_[m].range(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), uv, acc);
+      s = combine(s, acc.ambiguous ? 2 : classify(acc.lo, acc.hi, tex_[m].cutoff()));
       if (s == 2) return 2;
     }
     return s;
@@ -1137,12 +1140,17 @@ class TriangleBaker {
   void node(const Pt& a, const Pt& b, const Pt& c, uint32_t depth, uint64_t index) {
     const uint64_t leaves = uint64_t(1) << (2 * (level_ - depth));
     if ((a.side | b.side | c.side) != 3) {  // the corners agree: try to prove the node uniform
+      // bilinear, up to kBoxCells cells: the box bound first, which ends most of them (near a
+      // contour the texels usually straddle the cutoff even where the surface does not);
+      // what it leaves goes the way it would without it (bound, cover, exact), so it only
+      // adds known states, all of them sound
+      int s = opt_.filter == Filter::Linear ? box(a.uv, b.uv, c.uv) : 2;
+      if (s != 2) return fill(index * leaves, leaves, uint32_t(s));
       double extent = 0;
-      int s = -1;
+      s = -1;
       for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
       // wide footprints: the pyramid walk over the texels that matter, cheaper than the
-      // exact test there (small ones go straight to it: near a contour their texels
-      // usually straddle the cutoff even where the surface does not)
+      // exact test there
       if (s == 2 && extent > kExactExtent) s = cover(a.uv, b.uv, c.uv);
       if (s == 2 && (depth == level_ || extent <= kExactExtent)) s = exact(a.uv, b.uv, c.uv);
       if (s != 2) return fill(index * leaves, leaves, uint32_t(s));

@@ -426,6 +426,9 @@ class Texture {
   // The largest magnitude of a texel, the border and the cutoff (UNORM8), or -1 (floats).
   double max_abs() const { return max_abs_; }
 
+  const uint8_t* texels_u8() const { return img_.alpha_u8; }  // or null (float texels)
+  const float* texels_f32() const { return img_.alpha; }
+
   // The texel at valid indices x, y.
   double at(size_t x, size_t y) const {
     const size_t i = y * img_.width + x;
@@ -580,6 +583,107 @@ class Exact {
     for (int64_t by = j0 >> k; by <= (j1 >> k) && seen != 3; ++by)
       for (int64_t bx = i0 >> k; bx <= (i1 >> k) && seen != 3; ++bx) visit(visit, k, bx, by);
     return seen == 1 ? 1 : seen == 2 ? 0 : 2;  // (seen 0: no texel at all - cannot happen)
+  }
+
+  // A cheap superset bound of the bilinear alpha over the closed triangle, when it touches at
+  // most kBoxCells cells of the centre grid. Per row of cells (between centre lines Y = j +
+  // 1/2), a padded superset [xl, xr] of the triangle's x range in that row (its corners there
+  // and its edges' crossings of the row's lines), split at the centre lines, is a set of
+  // axis-aligned rectangles each inside one cell, where f = q0 + b x + c y + d x y has its
+  // extremes at the rectangle's corners (f is linear along each side). Those corners are xl,
+  // xr and the centre lines between, on the row's two lines: along a centre line f is the
+  // texels' linear interpolation in y, and in between the interpolation of those in x. A
+  // value counts only when it is farther from the cutoff than its rounding (band()), so its
+  // side is exact; false (acc untouched) when the triangle is larger or a value is that close
+  // - then range() decides. So this proves uniform only what is uniform, and never makes a
+  // state unknown that range() would prove.
+  static constexpr int kBoxCells = 144;
+  bool box(P2 a, P2 b, P2 c, Acc& acc) const {
+    const double x0 = std::min(std::min(a.x, b.x), c.x), x1 = std::max(std::max(a.x, b.x), c.x);
+    const double y0 = std::min(std::min(a.y, b.y), c.y), y1 = std::max(std::max(a.y, b.y), c.y);
+    const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
+    if (!((i1 - i0 + 1) * (j1 - j0 + 1) <= kBoxCells)) return false;  // (and NaN)
+    const int ny = int(j1 - j0) + 1;
+    const double mag = std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1);
+    const double pad = 1e-9 * (1.0 + mag);
+    const P2 v[3] = {a, b, c};
+    double slope[3] = {0, 0, 0};
+    if (ny > 1)
+      for (int e = 0; e < 3; ++e) {
+        const P2 p = v[e], q = v[e == 2 ? 0 : e + 1];
+        if (p.y != q.y) slope[e] = (q.x - p.x) / (q.y - p.y);
+      }
+    // the triangle's x extent on line Y = j0 + k + 1/2 (0 < k < ny)
+    auto line = [&](int k, double& l, double& r) {
+      const double Y = j0 + k + 0.5;
+      l = INFINITY, r = -INFINITY;
+      for (int e = 0; e < 3; ++e) {
+        const P2 p = v[e], q = v[e == 2 ? 0 : e + 1];
+        if ((Y > p.y) != (Y > q.y)) {
+          const double X = p.x + (Y - p.y) * slope[e];
+          l = std::min(l, X), r = std::max(r, X);
+        }
+      }
+    };
+    const uint8_t* const u8 = t_.texels_u8();
+    const float* const f32 = t_.texels_f32();
+    const size_t w = t_.width();
+    double lo = INFINITY, hi = -INFINITY, big = u8 ? t_.max_abs() : std::abs(C_);
+    double tl = INFINITY, tr = -INFINITY;  // the row's top line (none in the first row)
+    for (int r = 0; r < ny; ++r) {
+      const double cj = j0 + r;
+      const double ya = r == 0 ? y0 : cj + 0.5, yb = r == ny - 1 ? y1 : cj + 1.5;
+      double bl = INFINITY, br = -INFINITY;  // its bottom line (none in the last row)
+      if (r + 1 < ny) line(r + 1, bl, br);
+      double xl = std::min(tl, bl), xr = std::max(tr, br);
+      for (const P2& p : v)
+        if (p.y >= ya && p.y <= yb) xl = std::min(xl, p.x), xr = std::max(xr, p.x);
+      tl = bl, tr = br;
+      if (!(xl <= xr)) return false;  // (cannot happen: every row holds a part of the triangle)
+      xl = std::max(x0, xl - pad), xr = std::min(x1, xr + pad);
+      const double ka = ffloor(xl - 0.5), kb = ffloor(xr - 0.5);
+      const double ry0 = ya - (cj + 0.5), ry1 = yb - (cj + 0.5);
+      const int n = int(kb - ka) + 2;  // columns ka .. kb + 1
+      const int64_t jj = int64_t(cj), ia = int64_t(ka);
+      const bool inside = ia >= 0 && jj >= 0 && ia + n <= int64_t(w) && jj + 1 < int64_t(t_.height());
+      auto column = [&](int m, double& g0, double& g1) {
+        double t0, t1;
+        if (inside && u8) {
+          const uint8_t* p = u8 + size_t(jj) * w + size_t(ia + m);
+          t0 = p[0], t1 = p[w];
+        } else if (inside) {
+          const float* p = f32 + size_t(jj) * w + size_t(ia + m);
+          t0 = p[0], t1 = p[w];
+          big = std::max(big, std::max(std::abs(t0), std::abs(t1)));
+        } else {
+          t0 = t_.texel(ia + m, jj), t1 = t_.texel(ia + m, jj + 1);
+          if (!u8) big = std::max(big, std::max(std::abs(t0), std::abs(t1)));
+        }
+        g0 = t0 + (t1 - t0) * ry0, g1 = t0 + (t1 - t0) * ry1;
+      };
+      // f at the row's corners xl, xr, and along the centre lines between
+      double a0, a1, b0, b1;
+      column(0, a0, a1);
+      column(1, b0, b1);
+      const double fl = xl - (ka + 0.5);
+      double rl = std::min(a0 + (b0 - a0) * fl, a1 + (b1 - a1) * fl);
+      double rh = std::max(a0 + (b0 - a0) * fl, a1 + (b1 - a1) * fl);
+      for (int m = 2; m < n; ++m) {
+        rl = std::min(rl, std::min(b0, b1)), rh = std::max(rh, std::max(b0, b1));
+        a0 = b0, a1 = b1;
+        column(m, b0, b1);
+      }
+      const double fr = xr - (kb + 0.5);
+      const double e0 = a0 + (b0 - a0) * fr, e1 = a1 + (b1 - a1) * fr;
+      rl = std::min(rl, std::min(e0, e1)), rh = std::max(rh, std::max(e0, e1));
+      lo = std::min(lo, rl), hi = std::max(hi, rh);
+      if (lo < C_ && hi > C_) return false;  // both sides: range() decides
+    }
+    const double bnd = 1e-11 * big * (1.0 + mag);
+    if (!(std::abs(lo - C_) > bnd) || !(std::abs(hi - C_) > bnd)) return false;
+    acc.take(lo);
+    acc.take(hi);
+    return true;
   }
 
   // The sign of (alpha - cutoff) at one point (nearest: the texel floor() picks): -1, 0, 1,
@@ -996,6 +1100,18 @@ class TriangleBaker {
     return s;
   }
 
+  // The state the box bound (Exact::box) proves in every texture, or 2.
+  int box(UV a, UV b, UV c) const {
+    int s = -1;
+    for (size_t m = 0; m < tex_.size(); ++m) {
+      Acc acc;
+      if (!exact_[m].box(texel_point(a, tex_[m]), texel_point(b, tex_[m]), texel_point(c, tex_[m]), acc)) return 2;
+      s = combine(s, classify(acc.lo, acc.hi, tex_[m].cutoff()));
+      if (s == 2) return 2;
+    }
+    return s;
+  }
+
   int exact(UV a, UV b, UV c) {
     int s = -1;
     const UV uv[3] = {a, b, c};
@@ -1024,12 +1140,17 @@ class TriangleBaker {
   void node(const Pt& a, const Pt& b, const Pt& c, uint32_t depth, uint64_t index) {
     const uint64_t leaves = uint64_t(1) << (2 * (level_ - depth));
     if ((a.side | b.side | c.side) != 3) {  // the corners agree: try to prove the node uniform
+      // bilinear, up to kBoxCells cells: the box bound first, which ends most of them (near a
+      // contour the texels usually straddle the cutoff even where the surface does not);
+      // what it leaves goes the way it would without it (bound, cover, exact), so it only
+      // adds known states, all of them sound
+      int s = opt_.filter == Filter::Linear ? box(a.uv, b.uv, c.uv) : 2;
+      if (s != 2) return fill(index * leaves, leaves, uint32_t(s));
       double extent = 0;
-      int s = -1;
+      s = -1;
       for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
       // wide footprints: the pyramid walk over the texels that matter, cheaper than the
-      // exact test there (small ones go straight to it: near a contour their texels
-      // usually straddle the cutoff even where the surface does not)
+      // exact test there
       if (s == 2 && extent > kExactExtent) s = cover(a.uv, b.uv, c.uv);
       if (s == 2 && (depth == level_ || extent <= kExactExtent)) s = exact(a.uv, b.uv, c.uv);
       if (s != 2) return fill(index * leaves, leaves, uint32_t(s));

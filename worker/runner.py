@@ -33,17 +33,13 @@ from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.store import BlobStore, IntegrityError, copy_to
 from microbake.worker.pipeline import InputLimits, JobInputError, run_pipeline
 
-__all__ = ["Canceled", "TransientError", "run_job", "worker_name"]
+__all__ = ["TransientError", "run_job", "worker_name"]
 
 log = logging.getLogger("microbake.worker")
 
 
 class TransientError(RuntimeError):
     """A fault worth retrying (database busy, store unreachable)."""
-
-
-class Canceled(RuntimeError):
-    pass
 
 
 class MissingBlob(JobInputError):
@@ -130,7 +126,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
     def progress(p: float, stage: str) -> None:
         state["progress"], state["stage"] = max(0.0, min(1.0, p)), stage
         if token.canceled:
-            raise Canceled()
+            raise errors.Canceled("canceled")
 
     beater = threading.Thread(target=beat_loop, name=f"heartbeat-{job_id}", daemon=True)
     beater.start()
@@ -144,7 +140,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
         )
         result = run_pipeline(kind, files, names, params, work, progress, limits, token)
         if token.canceled:
-            raise Canceled()
+            raise errors.Canceled("canceled")
         progress(0.95, "storing outputs")
         manifest = []
         for o in result.outputs:
@@ -186,7 +182,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
                 s.rollback()
                 return "lost the job to another worker or a cancel"
         return "succeeded"
-    except (Canceled, errors.Canceled):
+    except errors.Canceled:
         if timed_out.is_set() and not canceled.is_set():
             detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
             _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))

@@ -10,7 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-__all__ = ["ApiError", "content_disposition", "install_handlers", "problem_response"]
+__all__ = ["ApiError", "content_disposition", "document_problems", "install_handlers", "problem_response"]
 
 log = logging.getLogger("microbake.service")
 MEDIA = "application/problem+json"
@@ -20,9 +20,11 @@ TITLES = {
     403: "Forbidden",
     404: "Not found",
     405: "Method not allowed",
+    408: "Request timeout",
     409: "Conflict",
     413: "Payload too large",
     415: "Unsupported media type",
+    416: "Range not satisfiable",
     422: "Unprocessable content",
     500: "Internal server error",
     503: "Service unavailable",
@@ -108,3 +110,95 @@ def content_disposition(filename: str) -> str:
 
     ascii_name = "".join(c if 32 <= ord(c) < 127 and c not in '"\\' else "_" for c in filename) or "download"
     return f"attachment; filename=\"{ascii_name}\"; filename*=UTF-8''{quote(filename, safe='')}"
+
+
+# -- the problem bodies in the OpenAPI document ------------------------------------------
+
+_REF = "#/components/schemas/"
+_FIELD_ERROR = {
+    "type": "object",
+    "description": "One field that failed validation.",
+    "required": ["loc", "msg"],
+    "properties": {
+        "loc": {
+            "type": "array",
+            "items": {"type": ["string", "integer"]},
+            "description": 'Where: ["body", "kind"], ["query", "limit"], ["params", "level"]...',
+        },
+        "msg": {"type": "string"},
+        "type": {"type": "string", "description": "pydantic's error type (int_type, missing...)"},
+    },
+}
+_VALIDATION_PROBLEM = {
+    "description": "A 422 problem: the request's body, path, query or job params are invalid. `detail` names "
+    "the first field and what is wrong with it; `errors` (when fields failed validation) lists every one.",
+    "allOf": [
+        {"$ref": _REF + "Problem"},
+        {
+            "type": "object",
+            "properties": {
+                "status": {"const": 422},
+                "errors": {"type": "array", "items": {"$ref": _REF + "FieldError"}},
+            },
+        },
+    ],
+}
+_GENERIC = {
+    "4XX": "Another client error (400 for a Host this server does not answer to, 413 for a body over a limit...)",
+    "5XX": "A server error (500; 503 with Retry-After when a dependency is down; 507 when the disk is full)",
+}
+_AUTH = {
+    "401": "No bearer token, or an unknown one (`WWW-Authenticate: Bearer`)",
+    "403": "The token has read scope and the route needs write, or a cross-origin write came without a token",
+}
+
+
+def document_problems(doc: dict[str, Any], *, open_access: bool = False) -> dict[str, Any]:
+    """Edits a generated OpenAPI document so that it says what the handlers above send:
+    every 4xx/5xx answer is ``application/problem+json`` (``Problem``; 422 ``ValidationProblem``,
+    not FastAPI's ``HTTPValidationError``), the routes behind a token list 401 and 403, and
+    the open routes say ``security: []``. Returns ``doc``."""
+    from microbake.api.models import Problem
+
+    schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+    for name in ("HTTPValidationError", "ValidationError"):
+        schemas.pop(name, None)
+    if "Problem" not in schemas:
+        schemas["Problem"] = Problem.model_json_schema(ref_template=_REF + "{model}")
+    schemas["Problem"]["description"] = (
+        "RFC 9457 problem details, the body of every error (`application/problem+json`): `detail` says what to "
+        "change; some problems add members (`errors`, `checks`...)."
+    )
+    schemas["FieldError"], schemas["ValidationProblem"] = _FIELD_ERROR, _VALIDATION_PROBLEM
+    open_paths = []
+    for path, item in doc.get("paths", {}).items():
+        for method, op in item.items():
+            responses = op.setdefault("responses", {})
+            secured = bool(op.get("security"))
+            extra = {**(_AUTH if secured else {}), **_GENERIC}
+            for code, description in extra.items():
+                responses.setdefault(code, {"description": description})
+            for code, response in responses.items():
+                if code[0] in "45":
+                    schema = "ValidationProblem" if code == "422" else "Problem"
+                    response["content"] = {MEDIA: {"schema": {"$ref": _REF + schema}}}
+                    if code == "422" and response.get("description") in (None, "", "Validation Error"):
+                        response["description"] = "Invalid request: the path, query, body or job params"
+            if not secured:
+                op["security"] = []  # open: no token needed
+                open_paths.append(f"{method.upper()} {path}")
+    schemes = doc["components"].get("securitySchemes", {})
+    for scheme in schemes.values():
+        if open_access:
+            scheme["description"] = (
+                scheme.get("description", "") + " This server runs open (no tokens configured, loopback "
+                "only): it checks no token."
+            )
+    if open_paths:
+        doc["info"]["description"] = (
+            doc["info"].get("description", "")
+            + "\n\nOpen routes (no token): "
+            + ", ".join(f"`{p}`" for p in open_paths)
+            + ", and this document (`/openapi.json`) with its pages `/docs` and `/redoc`."
+        )
+    return doc

@@ -39,7 +39,7 @@ def readyz(request: Request) -> Response:
         return JSONResponse(body)
     detail = "; ".join(f"{k} {v}" for k, v in checks.items() if v != "ok")
     return JSONResponse(
-        {"type": "about:blank", "title": "Service unavailable", "status": 503, "detail": detail, **body},
+        {**body, "type": "about:blank", "title": "Service unavailable", "status": 503, "detail": detail},
         status_code=503,
         media_type="application/problem+json",
     )

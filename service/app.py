@@ -14,6 +14,8 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi_offline import FastAPIOffline
 
 from microbake import __version__
 from microbake.service.body_limit import JobBodyLimit
@@ -21,7 +23,7 @@ from microbake.service.config import Settings
 from microbake.service.db import Database
 from microbake.service.guard import HostOriginGuard, host_check
 from microbake.service.metrics import ServiceMetrics
-from microbake.service.problems import install_handlers
+from microbake.service.problems import document_problems, install_handlers
 from microbake.service.routes import artifacts, assets, health, jobs
 from microbake.service.store import make_store
 
@@ -33,6 +35,9 @@ DESCRIPTION = """Bakes ray-tracing micromaps. Upload assets (content-addressed b
 submit jobs (`omm`, `dmm-compress`, `validate`), poll them, download their artifacts.
 Every error is RFC 9457 `application/problem+json`. Writes need a bearer token with
 write scope, reads one with read or write scope (unless the server runs open on loopback)."""
+
+
+DOCS_ASSETS = "/docs/assets"
 
 
 def create_app(
@@ -109,12 +114,16 @@ def create_app(
         if thread:
             thread.join(timeout=5)
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc with their scripts and styles served from /docs/assets
+    # (the files fastapi-offline ships): the pages work with no network
+    app = FastAPIOffline(
         title="Microbake",
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
         servers=[{"url": "/"}],
+        static_url=DOCS_ASSETS,
+        swagger_ui_parameters={"validatorUrl": None},  # no badge from an online validator
     )
     state: Any = app.state
     state.settings, state.db, state.store, state.celery = settings, db, store, celery
@@ -140,6 +149,23 @@ def create_app(
     )  # added last: it runs first
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)
+
+    def openapi() -> dict[str, Any]:
+        """The generated document with the problem bodies, auth answers and open routes as
+        the handlers make them (``document_problems``)."""
+        if app.openapi_schema is None:
+            doc = get_openapi(
+                title=app.title,
+                version=app.version,
+                openapi_version=app.openapi_version,
+                description=app.description,
+                routes=app.routes,
+                servers=app.servers,
+            )
+            app.openapi_schema = document_problems(doc, open_access=open_access)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
 
 

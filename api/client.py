@@ -4,10 +4,12 @@
 ...     asset = mb.upload("scene.glb")
 ...     job = mb.wait(mb.submit("omm", {"mesh": asset.sha256}, {"level": 6}).id)
 ...     data = mb.artifact(job.manifest[0].sha256)
+...     mb.download(job.manifest[1].sha256, "scene.bary")  # resumes a partial file
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
 from os import PathLike
 from pathlib import Path
@@ -88,6 +90,37 @@ class Client:
 
     def artifact(self, sha256: str) -> bytes:
         return self._check(self.http.get(f"/v1/artifacts/{sha256}")).content
+
+    def download(self, sha256: str, dest: str | PathLike[str], *, kind: str = "artifacts") -> Path:
+        """Streams an artifact (``kind="assets"``: an asset) into the file ``dest``, through
+        ``dest`` + ``.part``: a ``.part`` left by an interrupted download is resumed where it
+        stops (``Range`` with ``If-Range``: the ETag is the SHA-256), so only the missing bytes
+        come. The finished file is checked against ``sha256`` before it is renamed to ``dest``;
+        one that does not match is removed (ValueError)."""
+        p = Path(dest)
+        part = p.with_name(p.name + ".part")
+        have = part.stat().st_size if part.exists() else 0
+        headers = {"Range": f"bytes={have}-", "If-Range": f'"{sha256}"'} if have else {}
+        with self.http.stream("GET", f"/v1/{kind}/{sha256}", headers=headers) as r:
+            if r.status_code != 416:  # 416: nothing past ``have`` (whole already, or too long)
+                if r.status_code >= 400:
+                    r.read()
+                    self._check(r)
+                resumed = r.status_code == 206
+                if resumed and not r.headers.get("content-range", "").startswith(f"bytes {have}-"):
+                    raise ValueError(f"asked for bytes {have}- of {sha256}, got {r.headers.get('content-range')}")
+                with open(part, "ab" if resumed else "wb") as f:
+                    for chunk in r.iter_bytes():
+                        f.write(chunk)
+        h = hashlib.sha256()
+        with open(part, "rb") as f:
+            while block := f.read(1 << 20):
+                h.update(block)
+        if h.hexdigest() != sha256:
+            part.unlink()
+            raise ValueError(f"the download of {sha256} does not hash to it (removed {part}): download it again")
+        part.replace(p)
+        return p
 
     def artifact_json(self, sha256: str, what: str) -> dict[str, Any]:
         """``what``: "validation" or "stats"."""

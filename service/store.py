@@ -51,6 +51,7 @@ class BlobStore(Protocol):
     def put_file(self, path: Path, sha256: str) -> None: ...
     def put_bytes(self, data: bytes) -> str: ...
     def open_chunks(self, sha256: str) -> Iterator[bytes]: ...
+    def open_range(self, sha256: str, start: int, stop: int) -> Iterator[bytes]: ...
     def get_bytes(self, sha256: str) -> bytes: ...
     def size(self, sha256: str) -> int: ...
     def delete(self, sha256: str) -> None: ...
@@ -161,6 +162,19 @@ class FileStore:
         if h.hexdigest() != sha256:
             raise IntegrityError(f"blob {sha256} is corrupt")
 
+    def open_range(self, sha256: str, start: int, stop: int) -> Iterator[bytes]:
+        """Bytes ``start`` to ``stop`` (excluded), read from there: a part cannot be checked
+        against the hash (a client checks the whole against the ETag); a short blob raises."""
+        with open(self.path(sha256), "rb") as f:
+            f.seek(start)
+            left = stop - start
+            while left > 0:
+                chunk = f.read(min(CHUNK, left))
+                if not chunk:
+                    raise IntegrityError(f"blob {sha256} is shorter than {stop} bytes")
+                left -= len(chunk)
+                yield chunk
+
     def get_bytes(self, sha256: str) -> bytes:
         data = self.path(sha256).read_bytes()
         if hashlib.sha256(data).hexdigest() != sha256:
@@ -267,6 +281,16 @@ class S3Store:
             yield chunk
         if h.hexdigest() != sha256:
             raise IntegrityError(f"blob {sha256} is corrupt")
+
+    def open_range(self, sha256: str, start: int, stop: int) -> Iterator[bytes]:
+        """Bytes ``start`` to ``stop`` (excluded): a ranged GET of the object (not hash-checked)."""
+        body = self.s3.get_object(Bucket=self.bucket, Key=self.key(sha256), Range=f"bytes={start}-{stop - 1}")["Body"]
+        got = 0
+        for chunk in body.iter_chunks(CHUNK):
+            got += len(chunk)
+            yield chunk
+        if got != stop - start:
+            raise IntegrityError(f"blob {sha256} is shorter than {stop} bytes")
 
     def get_bytes(self, sha256: str) -> bytes:
         return b"".join(self.open_chunks(sha256))

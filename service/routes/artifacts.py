@@ -1,16 +1,15 @@
-"""GET /v1/artifacts/{sha256} and its validation and stats."""
+"""GET/HEAD /v1/artifacts/{sha256} (ETag, If-None-Match, Range) and its validation and stats."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request
-from fastapi.responses import StreamingResponse
+from fastapi import APIRouter, Depends, Request, Response
 
 from microbake.service.auth import require
 from microbake.service.db import Artifact
 from microbake.service.problems import ApiError
-from microbake.service.routes._blobs import blob_response, lookup
+from microbake.service.routes._blobs import DOWNLOAD_PARAMETERS, blob_response, download_responses, lookup
 
 router = APIRouter(prefix="/v1/artifacts", tags=["artifacts"], dependencies=[Depends(require("read"))])
 
@@ -22,10 +21,25 @@ def _lookup(request: Request, sha256: str) -> Artifact:
 @router.get(
     "/{sha256}",
     operation_id="download_artifact",
-    response_class=StreamingResponse,
-    responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
+    response_class=Response,
+    responses=download_responses("artifact"),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
 )
-def download_artifact(request: Request, sha256: str) -> StreamingResponse:
+def download_artifact(request: Request, sha256: str) -> Response:
+    """The artifact's bytes; a single byte range resumes a download, If-None-Match revalidates."""
+    row = _lookup(request, sha256)
+    return blob_response(request, sha256, row.media_type, row.size, row.name)
+
+
+@router.head(
+    "/{sha256}",
+    operation_id="head_artifact",
+    response_class=Response,
+    responses=download_responses("artifact", head=True),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
+)
+def head_artifact(request: Request, sha256: str) -> Response:
+    """The headers of the GET (size, ETag, Accept-Ranges...) without the body."""
     row = _lookup(request, sha256)
     return blob_response(request, sha256, row.media_type, row.size, row.name)
 

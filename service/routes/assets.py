@@ -8,14 +8,13 @@ from pathlib import Path, PurePosixPath
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
-from fastapi.responses import StreamingResponse
 
 from microbake.api.models import Asset
 from microbake.service.auth import require
 from microbake.service.db import Asset as AssetRow
 from microbake.service.db import utcnow
 from microbake.service.problems import ApiError
-from microbake.service.routes._blobs import blob_response, lookup
+from microbake.service.routes._blobs import DOWNLOAD_PARAMETERS, blob_response, download_responses, lookup
 from microbake.service.store import Spool, TooLarge, is_disk_full, spool
 from microbake.worker.pipeline import media_type_for
 
@@ -323,15 +322,23 @@ def _lookup(request: Request, sha256: str) -> AssetRow:
     "/{sha256}",
     operation_id="download_asset",
     dependencies=[Depends(require("read"))],
-    response_class=StreamingResponse,
-    responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
+    response_class=Response,
+    responses=download_responses("asset"),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
 )
-def download_asset(request: Request, sha256: str) -> StreamingResponse:
+def download_asset(request: Request, sha256: str) -> Response:
     row = _lookup(request, sha256)
     return blob_response(request, sha256, row.media_type, row.size, row.filename)
 
 
-@router.head("/{sha256}", operation_id="head_asset", dependencies=[Depends(require("read"))])
+@router.head(
+    "/{sha256}",
+    operation_id="head_asset",
+    dependencies=[Depends(require("read"))],
+    response_class=Response,
+    responses=download_responses("asset", head=True),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
+)
 def head_asset(request: Request, sha256: str) -> Response:
     row = _lookup(request, sha256)
-    return Response(media_type=row.media_type, headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"'})
+    return blob_response(request, sha256, row.media_type, row.size, row.filename)

@@ -2,7 +2,9 @@
 
 Job parameters are validated and normalised here (defaults filled in, unknown keys
 rejected), so two requests that mean the same bake have the same normalised params, and
-so the same cache key.
+so the same cache key. They are strict: a value of the wrong JSON type is rejected, not
+coerced (``level: true`` or ``"4"``, ``auto: 1``), and so is a number that is not finite
+(``Infinity``, ``NaN``, which Python's JSON parser reads).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, StrictBool, StrictInt
 
 __all__ = [
     "Asset",
@@ -28,6 +30,7 @@ __all__ = [
 ]
 
 Sha256 = Annotated[str, Field(pattern=r"^[0-9a-f]{64}$", examples=["9f2c" + "0" * 60])]
+FiniteNumber = Annotated[float, Strict(), AllowInfNan(False)]  # an int is a float; true, "2", inf, nan are not
 JobKind = Literal["omm", "dmm-compress", "validate"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "canceled"]
 
@@ -64,36 +67,36 @@ class _Strict(BaseModel):
 class OmmParams(_Strict):
     """The opacity baker's options (see `microbake omm bake`)."""
 
-    level: int | None = Field(None, ge=0, le=12, description="Fixed level; default 4 unless auto")
-    auto: bool = False
-    texels_per_microtri: float = Field(2.0, gt=0)
-    max_level: int = Field(8, ge=0, le=12)
+    level: StrictInt | None = Field(None, ge=0, le=12, description="Fixed level; default 4 unless auto")
+    auto: StrictBool = False
+    texels_per_microtri: FiniteNumber = Field(2.0, gt=0)
+    max_level: StrictInt = Field(8, ge=0, le=12)
     format: Literal[2, 4] = 4
-    cutoff: float | None = Field(None, ge=0, le=1)
+    cutoff: FiniteNumber | None = Field(None, ge=0, le=1)
     compare: Literal["gt", "ge"] | None = None
     filter: Literal["linear", "nearest"] | None = None
     address: Literal["wrap", "mirror", "clamp", "border", "mirror-once"] | None = None
     promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque"
-    include_blend: bool = False
-    mips: int = Field(1, ge=1, le=16)
-    max_array_bytes: int | None = Field(None, ge=0)
-    special_indices: bool = True
-    dedup: bool = True
+    include_blend: StrictBool = False
+    mips: StrictInt = Field(1, ge=1, le=16)
+    max_array_bytes: StrictInt | None = Field(None, ge=0)
+    special_indices: StrictBool = True
+    dedup: StrictBool = True
 
 
 class DmmParams(_Strict):
     """The DispC1 compressor's options (see `microbake dmm compress`)."""
 
-    psnr: float | None = Field(None, gt=0)
-    max_error: int | None = Field(None, ge=0)
+    psnr: FiniteNumber | None = Field(None, gt=0)
+    max_error: StrictInt | None = Field(None, ge=0)
     formats: str = "lvl5,lvl4,lvl3"
-    lossless_boundary: bool = False
+    lossless_boundary: StrictBool = False
     strategy: Literal["optimized", "reference"] = "optimized"
-    mips: bool = False  # packed level-2 mips for triangles of level 4 and 5
+    mips: StrictBool = False  # packed level-2 mips for triangles of level 4 and 5
 
 
 class ValidateParams(_Strict):
-    strict: bool = True
+    strict: StrictBool = True
 
 
 _PARAMS: dict[str, type[_Strict]] = {"omm": OmmParams, "dmm-compress": DmmParams, "validate": ValidateParams}

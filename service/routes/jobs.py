@@ -86,11 +86,12 @@ def create_job(
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"]) or "params"
+        got = json.dumps(err.get("input"), default=repr)  # true, "4", Infinity, NaN: as sent
         raise ApiError(
             422,
-            f"params.{where}: {err['msg']}",
+            f"params.{where}: {err['msg']} (got {got[:80]})",
             title="Invalid params",
-            errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"]} for x in e.errors()],
+            errors=[{"loc": ["params", *map(str, x["loc"])], "msg": x["msg"], "type": x["type"]} for x in e.errors()],
         ) from None
     inputs = body.model_dump()["inputs"]
     for role, value in inputs.items():

@@ -162,6 +162,11 @@ def create_app(
                 routes=app.routes,
                 servers=app.servers,
             )
+            for item in doc["paths"].values():  # the digest the routes check (422 otherwise)
+                for op in item.values():
+                    for param in op.get("parameters", []):
+                        if param["in"] == "path" and param["name"] == "sha256":
+                            param["schema"]["pattern"] = "^[0-9a-f]{64}$"
             app.openapi_schema = document_problems(doc, open_access=open_access)
         return app.openapi_schema
 

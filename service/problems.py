@@ -157,7 +157,8 @@ def document_problems(doc: dict[str, Any], *, open_access: bool = False) -> dict
     """Edits a generated OpenAPI document so that it says what the handlers above send:
     every 4xx/5xx answer is ``application/problem+json`` (``Problem``; 422 ``ValidationProblem``,
     not FastAPI's ``HTTPValidationError``), the routes behind a token list 401 and 403, and
-    the open routes say ``security: []``. Returns ``doc``."""
+    the open routes say ``security: []`` (on a server that runs open, ``{}`` joins every
+    requirement: the token is optional there). Returns ``doc``."""
     from microbake.api.models import Problem
 
     schemas = doc.setdefault("components", {}).setdefault("schemas", {})
@@ -187,6 +188,8 @@ def document_problems(doc: dict[str, Any], *, open_access: bool = False) -> dict
             if not secured:
                 op["security"] = []  # open: no token needed
                 open_paths.append(f"{method.upper()} {path}")
+            elif open_access:
+                op["security"].append({})  # this server checks no token: anonymous works too
     schemes = doc["components"].get("securitySchemes", {})
     for scheme in schemes.values():
         if open_access:

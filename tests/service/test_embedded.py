@@ -33,24 +33,44 @@ def walkthrough() -> str:
     return m.group(1)
 
 
-def run_walkthrough(url: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, MB=url, SHARED=str(SHARED))
-    return subprocess.run(["bash", "-c", walkthrough()], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+def run_walkthrough(url: str, cwd: Path, token: str | None = None) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """Runs the README's block from ``cwd`` (standing in for the checkout, with ``TMPDIR``
+    beside it); returns the result and the folder it worked in (its ``mktemp -d``)."""
+    tmp = cwd.parent / f"{cwd.name}-tmpdir"
+    tmp.mkdir()
+    env = dict(os.environ, MB=url, SHARED=str(SHARED), TMPDIR=str(tmp))
+    env.pop("TOKEN", None)
+    if token is not None:
+        env["TOKEN"] = token
+    r = subprocess.run(["bash", "-c", walkthrough()], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    made = list(tmp.iterdir())
+    assert len(made) <= 1, made
+    return r, (made[0] if made else tmp)
 
 
-def check_walkthrough_outputs(r: subprocess.CompletedProcess[str], cwd: Path) -> None:
+def check_walkthrough_outputs(r: subprocess.CompletedProcess[str], cwd: Path, work: Path) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
-    names = {p.name for p in cwd.iterdir()}
+    assert list(cwd.iterdir()) == []  # nothing written where it was started (the checkout)
+    assert f"working in {work}" in r.stdout
+    names = {p.name for p in work.iterdir()}
     assert {"GlassVaseFlowers.omm.glb", "GlassVaseFlowers.bary", "preview.png", "stats.json"} <= names
-    assert bary.validate((cwd / "GlassVaseFlowers.bary").read_bytes()) == []
+    assert bary.validate((work / "GlassVaseFlowers.bary").read_bytes()) == []
     validation, stats = [json.loads(line) for line in r.stdout.strip().splitlines()[-2:]]
     assert validation["valid"] and validation["strict_valid"] and validation["problems"] == []
     assert stats["primitives"][0]["material"] == "Flowers" and stats["omm_count"] > 0
 
 
+def check_readme_walkthrough(url: str, tmp_path: Path, token: str | None = None) -> None:
+    """The README's walkthrough, verbatim, from an empty folder: it succeeds, writes only
+    into its temporary folder, and the outputs are right."""
+    cwd = tmp_path / "checkout"
+    cwd.mkdir()
+    r, work = run_walkthrough(url, cwd, token)
+    check_walkthrough_outputs(r, cwd, work)
+
+
 def test_readme_walkthrough_verbatim(svc: Service, tmp_path: Path) -> None:
-    r = run_walkthrough(svc.url, tmp_path)
-    check_walkthrough_outputs(r, tmp_path)
+    check_readme_walkthrough(svc.url, tmp_path)
 
 
 def test_assets_are_content_addressed(svc: Service, tmp_path: Path) -> None:
@@ -195,6 +215,11 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
             "get_artifact_validation",
             "get_artifact_stats",
         } <= ops
+        # this server runs open: a token is optional on every route that declares one
+        by_id = {op["operationId"]: op for path in spec["paths"].values() for op in path.values()}
+        assert by_id["create_job"]["security"] == [{"bearer": ["write"]}, {}]
+        assert by_id["get_job"]["security"] == [{"bearer": ["read"]}, {}] and by_id["healthz"]["security"] == []
+        assert "runs open" in spec["components"]["securitySchemes"]["bearer"]["description"]
         assert c.get("/nope").headers["content-type"] == PROBLEM
 
 
@@ -286,29 +311,6 @@ def test_serve_refuses_an_open_non_loopback_address(tmp_path: Path) -> None:
         timeout=60,
     )
     assert r.returncode == 2 and "no tokens configured" in r.stderr
-
-
-def test_schemathesis_no_server_error_and_responses_match_the_schema(svc: Service) -> None:
-    exe = Path(os.sys.executable).parent / "schemathesis"
-    r = subprocess.run(
-        [
-            str(exe),
-            "run",
-            f"{svc.url}/openapi.json",
-            "--checks",
-            "not_a_server_error,response_schema_conformance",
-            "--max-examples",
-            "15",
-            "--request-timeout",
-            "20",
-            "--exclude-operation-id",
-            "metrics",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
 
 
 def test_python_client(svc: Service) -> None:

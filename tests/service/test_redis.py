@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from .conftest import Service, kill_mid_bake, upload, wait_job
-from .test_embedded import check_walkthrough_outputs, run_walkthrough
+from .test_embedded import check_readme_walkthrough
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def test_api_only_enqueues_and_readyz_sees_redis(svc: Service) -> None:
 
 
 def test_readme_walkthrough_against_redis(svc: Service, tmp_path: Path) -> None:
-    check_walkthrough_outputs(run_walkthrough(svc.url, tmp_path), tmp_path)
+    check_readme_walkthrough(svc.url, tmp_path)
 
 
 def test_jobs_spread_over_both_workers(svc: Service, tmp_path: Path) -> None:

@@ -391,7 +391,13 @@ def test_s3_store_end_to_end(tmp_path: Path, moto_url: str) -> None:
         with s.client() as c:
             assert c.get("/readyz").json()["checks"]["store"] == "ok"
             sha = upload(c, bary_file)["sha256"]
-            assert c.get(f"/v1/assets/{sha}").content == bary_file.read_bytes()
+            data = bary_file.read_bytes()
+            assert c.get(f"/v1/assets/{sha}").content == data
+            # a range is a ranged GET of the object
+            for header, part in (("bytes=3-9", data[3:10]), ("bytes=-4", data[-4:]), ("bytes=10-", data[10:])):
+                r = c.get(f"/v1/assets/{sha}", headers={"range": header})
+                assert r.status_code == 206 and r.content == part, header
+            assert c.get(f"/v1/assets/{sha}", headers={"range": f"bytes={len(data)}-"}).status_code == 416
             done = wait_job(c, c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}}).json()["id"])
             assert done["status"] == "succeeded", done
         keys = {k["Key"] for k in s3.list_objects_v2(Bucket="microbake-e2e")["Contents"]}

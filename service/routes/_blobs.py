@@ -123,7 +123,8 @@ def _none_match(header: str | None, etag: str) -> bool:
 def byte_range(header: str | None, size: int) -> tuple[int, int] | None:
     """``(start, stop)`` of the one range a ``Range`` header asks for, None to send the
     whole blob (no header, another unit, several ranges or a malformed one: RFC 9110 lets a
-    server ignore those), or a 416 problem when the range starts past the end."""
+    server ignore those), or a 416 problem when the range selects no byte (it starts past
+    the end, ``bytes=-0``, any range of an empty blob)."""
     if header is None:
         return None
     unit, _, spec = header.partition("=")
@@ -152,10 +153,10 @@ def _position(digits: str) -> int | None:
 
 
 def _unsatisfiable(header: str, size: int) -> ApiError:
-    where = f"ask for bytes=0-{size - 1} or less" if size else "it has no byte to send"
+    where = f"ask for a range within bytes=0-{size - 1}" if size else "it has no byte to send"
     return ApiError(
         416,
-        f"the range {header[:100]!r} starts past the end of the {size} bytes; {where}",
+        f"the range {header[:100]!r} selects none of the blob's {size} bytes; {where}",
         headers={"Content-Range": f"bytes */{size}"},
         size=size,
     )

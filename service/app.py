@@ -139,8 +139,8 @@ def create_app(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
             allow_methods=["GET", "HEAD", "POST"],
-            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
-            expose_headers=["Location", "Retry-After"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "Range", "If-None-Match", "If-Range"],
+            expose_headers=["Location", "Retry-After", "ETag", "Content-Range", "Accept-Ranges", "Content-Disposition"],
         )
     app.add_middleware(
         HostOriginGuard,

@@ -507,6 +507,20 @@ def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None
             assert pre.status_code == 200 and pre.headers["access-control-allow-origin"] == dash
             r = writer.post("/v1/assets", params={"filename": "d.bin"}, content=b"dash", headers={"Origin": dash})
             assert r.status_code == 201 and r.headers["access-control-allow-origin"] == dash
+            # a dashboard resumes and revalidates downloads: it may send Range / If-None-Match and read the answers'
+            pre = anon.options(
+                f"/v1/assets/{r.json()['sha256']}",
+                headers={
+                    "Origin": dash,
+                    "Access-Control-Request-Method": "GET",
+                    "Access-Control-Request-Headers": "authorization,range,if-none-match,if-range",
+                },
+            )
+            assert pre.status_code == 200, pre.text
+            part = writer.get(f"/v1/assets/{r.json()['sha256']}", headers={"Origin": dash, "Range": "bytes=1-"})
+            assert part.status_code == 206 and part.content == b"ash"
+            exposed = {h.strip().lower() for h in part.headers["access-control-expose-headers"].split(",")}
+            assert {"etag", "content-range", "accept-ranges", "content-disposition"} <= exposed
             other = writer.get("/v1/jobs", headers={"Origin": "http://evil.example"})
             assert other.status_code == 200 and "access-control-allow-origin" not in other.headers
             r = anon.post(

@@ -13,7 +13,7 @@ import math
 from fractions import Fraction
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from microbake import grid, omm
@@ -79,7 +79,9 @@ def clip(poly, x0, x1, y0, y1):
 
 def oracle(tri_uv, alpha, filt, mu, mv, border):
     h, w = alpha.shape
-    p = [(float(u) * w, float(v) * h) for u, v in tri_uv]
+    # exact (rational) clipping: a rounded intersection can touch a cell the triangle misses
+    p = [(Fraction(float(u)) * w, Fraction(float(v)) * h) for u, v in tri_uv]
+    half = Fraction(1, 2)
     xs, ys = [q[0] for q in p], [q[1] for q in p]
     lo, hi = math.inf, -math.inf
     if filt == "nearest":
@@ -89,16 +91,16 @@ def oracle(tri_uv, alpha, filt, mu, mv, border):
                     a = texel(alpha, i, j, mu, mv, border)
                     lo, hi = min(lo, a), max(hi, a)
         return lo, hi
-    for j in range(math.floor(min(ys) - 0.5) - 1, math.floor(max(ys) - 0.5) + 1):
-        for i in range(math.floor(min(xs) - 0.5) - 1, math.floor(max(xs) - 0.5) + 1):
-            piece = clip(p, i + 0.5, i + 1.5, j + 0.5, j + 1.5)
+    for j in range(math.floor(min(ys) - half) - 1, math.floor(max(ys) - half) + 1):
+        for i in range(math.floor(min(xs) - half) - 1, math.floor(max(xs) - half) + 1):
+            piece = clip(p, i + half, i + 1 + half, j + half, j + 1 + half)
             if not piece:
                 continue
             t00, t10 = texel(alpha, i, j, mu, mv, border), texel(alpha, i + 1, j, mu, mv, border)
             t01, t11 = texel(alpha, i, j + 1, mu, mv, border), texel(alpha, i + 1, j + 1, mu, mv, border)
 
             def f(x, y, t00=t00, t10=t10, t01=t01, t11=t11, i=i, j=j):
-                fx, fy = x - i - 0.5, y - j - 0.5
+                fx, fy = float(x - i - half), float(y - j - half)
                 return (t00 * (1 - fx) + t10 * fx) * (1 - fy) + (t01 * (1 - fx) + t11 * fx) * fy
 
             for k in range(len(piece)):
@@ -148,6 +150,18 @@ def triangle(draw):
     compare=st.sampled_from(["gt", "ge"]),
     opaque_above=st.booleans(),
     cutoff=st.floats(0.2, 0.8),
+)
+# found by CI: a subnormal v; a rounded clip once put a point on the row the triangle misses
+@example(
+    seed=0,
+    size=(1, 2),
+    tris=[[(0.0, 0.0), (0.0, 1.175494351e-38), (1.0, 1.0)]],
+    level=2,
+    filt="nearest",
+    modes=("wrap", "wrap"),
+    compare="gt",
+    opaque_above=False,
+    cutoff=0.5,
 )
 def test_claimed_states_hold(seed, size, tris, level, filt, modes, compare, opaque_above, cutoff):
     rng = np.random.default_rng(seed)

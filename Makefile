@@ -76,9 +76,14 @@ system-test-deps: system-deps
 
 # The editable install rebuilds the extension when native/ changed since the last build.
 python-deps: system-deps $(VENV)/.installed
-# (Python files too: the editable install maps the files it saw, so a new module needs it.)
-$(VENV)/.installed: pyproject.toml $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null) \
-  $(shell find api service worker native/python -name '*.py' -o -name '*.pyi' 2>/dev/null)
+# The editable install maps the Python files it saw: a new or removed module needs a
+# reinstall, an edited one does not. So the install depends on the list of Python files
+# (rewritten only when it changes), not on their contents.
+PY_FILES := build/python-files.txt
+$(shell mkdir -p build && find api service worker native/python \( -name '*.py' -o -name '*.pyi' \) | LC_ALL=C sort \
+  > $(PY_FILES).new && (cmp -s $(PY_FILES).new $(PY_FILES) || mv $(PY_FILES).new $(PY_FILES)); rm -f $(PY_FILES).new)
+$(VENV)/.installed: pyproject.toml $(PY_FILES) \
+  $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null)
 	[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.4"

@@ -1,12 +1,14 @@
 // DispC1 encoder. Closed loop, level by level, on the decoded coarser values (the decoder's
 // predictions). Strategy::Reference is NVIDIA's rule (dispc1.md, "Encoding"), proven byte for
-// byte by the enc_*.bin vectors. Strategy::Optimized also tries, per level and vertex type,
-// the three shifts below the reference one and keeps the least squared error; if that changes
-// anything, the reference encoding is computed too and the better of the two is returned, so
-// its error is never larger. Decisions for an edge type depend only on that edge's values,
-// which keeps neighbours that share an edge decoding it identically. A sub-level block (level
-// below the format's) is coded with the table of the shift fields NVIDIA's decoder reads for
-// that level (dispc1_tables.h), so its shifts fit those fields and it decodes as computed.
+// byte by the enc_*.bin vectors. Strategy::Optimized also tries, at the finest level only and
+// per vertex type, the reference shift and one less, and keeps the least squared error; if
+// that departs from the reference anywhere, the reference encoding is made too (continued
+// from the level where they part; rerun for a triangle of several blocks) and the better of
+// the two is returned, so its error is never larger. Decisions for an edge type depend only
+// on that edge's values, which keeps neighbours that share an edge decoding it identically.
+// A sub-level block (level below the format's) is coded with the table of the shift fields
+// NVIDIA's decoder reads for that level (dispc1_tables.h), so its shifts fit those fields and
+// it decodes as computed.
 #include <climits>
 #include <cstdlib>
 #include <cstring>
@@ -325,9 +327,8 @@ bool run_levels(const FormatCode& fc, uint32_t level, const uint16_t* ref, Level
     fill_choices(fc, first, last, n, pred, ref, shift, tried[0]);
     // The optimized rule re-chooses only the finest level's shifts: that level holds most of
     // the vertices and most of the error, and a departure there needs no reference rerun
-    // (the reference cannot catch up after its last level). Re-choosing every level's cut
-    // 34 % of the squared error instead of 21 % on the block benchmark, at about 2.6x the
-    // reference's instructions instead of 1.3x (docs/benchmarks.md).
+    // (the reference cannot catch up after its last level). Re-choosing every level cuts
+    // more error at about twice the instructions (docs/benchmarks.md, "DispC1").
     if (!optimized || !(shift[0] | shift[1] | shift[2] | shift[3]) || l != level) {
       write_level(fc, l, tried[0], shift, st);
       if (st.sse > budget) return true;

@@ -1,16 +1,16 @@
 // A fixed set of worker threads for one call of a native entry point (no global pool): the
 // threads start once and serve every parallel loop of the call, instead of a thread start
-// (about 40 us on this project's VMs) per loop. The calling thread works too.
+// per loop. The calling thread works too. (What each choice here cost or saved, measured:
+// docs/benchmarks.md, "DispC1".)
 //
 // Waiting is spin-then-sleep: a helper that finished a loop polls for the next one for a
 // short while (kSpinHelper) before it sleeps on a futex, and the caller polls for the
-// helpers' last items (kSpinCaller) before it sleeps. A futex wake-up of an idle vCPU costs
-// 20-80 us on this project's VMs, paid at both ends of every loop; a call of a few
-// milliseconds runs a dozen loops. The polls use the CPU's pause hint, so a spinning thread
-// takes little from a sibling hyperthread doing the serial work in between. A call never
-// has more threads than the CPUs the process may run on: more gain nothing, and a spinning
-// thread would burn the time slice another of the call's threads needs (4 threads on 2 CPUs
-// ran 3x slower); `threads` 100000 is 2 threads on a 2-CPU machine, with the same output.
+// helpers' last items (kSpinCaller) before it sleeps: a futex wake-up of an idle vCPU is
+// paid at both ends of every loop, and a short call runs a dozen loops. The polls use the
+// CPU's pause hint, so a spinning thread takes little from a sibling hyperthread doing the
+// serial work in between. A call never has more threads than the CPUs the process may run
+// on: more gain nothing, and a spinning thread would burn the time slice another of the
+// call's threads needs; `threads` 100000 is 2 threads on a 2-CPU machine, same output.
 //
 // parallel_for gives each thread its own contiguous part of the items (the caller the first,
 // helper k the (k+1)-th), taken in chunks from the front; a thread that finished its part

@@ -4,8 +4,8 @@
 // a parallel loop the threads take those faults in turn, and serially the kernel zeroes
 // one page per fault. On Linux, buffers of 4 MiB and more are mapped 2 MiB-aligned with
 // transparent huge pages requested (MADV_HUGEPAGE) and populated up front
-// (MADV_POPULATE_WRITE, or one touch per page on kernels without it): a 64 MiB buffer costs
-// about 4 ms instead of 16 ms here, and its later passes take fewer TLB misses. Smaller
+// (MADV_POPULATE_WRITE, or one touch per page on kernels without it), so the fault cost is
+// paid once in bulk and later passes take fewer TLB misses (docs/benchmarks.md). Smaller
 // buffers come from calloc, or from malloc when the caller fills every byte itself (zero =
 // false: no serial zero-fill of memory the parallel loops write anyway).
 #pragma once

@@ -77,7 +77,7 @@ def load_alpha(
         )
     # Only alpha is read, and associating the colours with it (what OpenImageIO does by
     # default on reading unassociated data, such as PNG's) never changes alpha itself: skip
-    # that pass. A 1024^2 RGBA PNG then loads in 21 ms instead of 37 ms here, alpha identical.
+    # that pass (alpha is identical; the saving is in docs/benchmarks.md).
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     buf = oiio.ImageBuf(p, 0, 0, config)

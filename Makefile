@@ -31,7 +31,7 @@ lint: python-deps
 	$(BIN)/ruff format --check api service worker native/python tests bench
 	$(MAKE) -s lint-types
 	$(BIN)/clang-format --dry-run --Werror native/include/microbake/*.h native/src/*.cpp native/src/*.h \
-	  native/binding/*.cpp native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
+	  native/binding/*.cpp native/binding/*.h native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
 
 # mypy on the package as installed: links that mirror the wheel.packages mapping.
 lint-types: python-deps
@@ -45,7 +45,7 @@ lint-types: python-deps
 format: python-deps
 	$(BIN)/ruff format api service worker native/python tests bench
 	$(BIN)/ruff check --fix api service worker native/python tests bench
-	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/src/*.h native/binding/*.cpp \
+	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/src/*.h native/binding/*.cpp native/binding/*.h \
 	  native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
 
 # 10^6 random byte mutations of the valid vectors through the sanitizer build (not in CI).

@@ -89,7 +89,14 @@ if(MICROBAKE_PYTHON)
       OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
   endif()
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_native NB_STATIC binding/module.cpp)
+  # One binding file per area of the core (binding/bindings.h); module.cpp calls them.
+  nanobind_add_module(_native NB_STATIC
+    binding/module.cpp
+    binding/grid.cpp
+    binding/bary.cpp
+    binding/dispc1.cpp
+    binding/omm.cpp
+  )
   target_link_libraries(_native PRIVATE microbake_core)
   # nanobind's headers are not -Wshadow / -Wpedantic clean: the binding gets the basic set.
   target_compile_options(_native PRIVATE -Wall -Wextra $<$<BOOL:${MICROBAKE_WERROR}>:-Werror>)

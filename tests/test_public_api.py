@@ -84,6 +84,7 @@ def test_omm_public_api() -> None:
     assert set(omm.__all__) == {
         "ADDRESS_MODES", "DESCRIPTOR_DTYPE", "MAX_LEVEL", "NOTHING_TO_STORE", "USAGE_DTYPE", "Bake", "OmmError",
         "State", "alpha_ranges", "auto_levels", "bake", "block_bytes", "decode_block", "to_bary",
+        "DEFAULTS", "OPTIONS", "VOCABULARY", "native_options", "parse_address",
     }  # fmt: skip
     assert all(hasattr(omm, n) for n in omm.__all__)
 

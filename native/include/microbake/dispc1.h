@@ -79,35 +79,38 @@ uint64_t encode_triangle(BlockFormat f, uint32_t level, const uint16_t* ref, Lay
                          uint8_t* data, uint16_t* decoded);
 
 // ---- mesh codec -------------------------------------------------------------------------
+// Every struct has default member initialisers: `Struct{}` (or a zeroed one, for the fields
+// where zero is the default: formats, threads, lossless_boundary, pointers) is the default set,
+// and the Python binding reads its defaults from them.
 struct MeshInput {
-  uint32_t triangle_count;
-  const uint32_t* indices;        // 3 vertex ids per triangle (W, U, V corners), for adjacency
-  const uint8_t* levels;          // per triangle, 0..5
-  const uint16_t* values;         // per triangle vertex_count(level) values, back to back
-  const uint64_t* value_offsets;  // per triangle start in `values`; nullptr: back to back in order
-  Layout layout;                  // order of each triangle's values
+  uint32_t triangle_count = 0;
+  const uint32_t* indices = nullptr;        // 3 vertex ids per triangle (W, U, V corners), for adjacency
+  const uint8_t* levels = nullptr;          // per triangle, 0..5
+  const uint16_t* values = nullptr;         // per triangle vertex_count(level) values, back to back
+  const uint64_t* value_offsets = nullptr;  // per triangle start in `values`; nullptr: back to back in order
+  Layout layout = Layout::BirdCurve;        // order of each triangle's values
 };
 
 struct CompressOptions {
-  float min_psnr;              // per block, 10 log10(2048^2 / MSE), block-edge vertices weighted 1/2; <= 0: off
-  int32_t max_error;           // >= 0: every vertex within this |error| (replaces the PSNR gate); < 0: off
-  uint32_t formats;            // bit f set: BlockFormat f allowed (0 -> all three)
-  uint32_t lossless_boundary;  // 1: mesh-boundary edges decode exactly (all edge vertices);
-                               // 2: only their even vertices (NVIDIA's requireLosslessMeshEdges)
-  uint32_t threads;            // 0 or 1: one thread (at most the CPUs); the output never depends on it
-  Strategy strategy;
+  float min_psnr = 50.0f;          // per block, 10 log10(2048^2 / MSE), block-edge vertices weighted 1/2; <= 0: off
+  int32_t max_error = -1;          // >= 0: every vertex within this |error| (replaces the PSNR gate); < 0: off
+  uint32_t formats = 0;            // bit f set: BlockFormat f allowed (0 -> all three)
+  uint32_t lossless_boundary = 0;  // 0: off; 1: mesh-boundary edges decode exactly (all edge vertices);
+                                   // 2: only their even vertices (NVIDIA's requireLosslessMeshEdges)
+  uint32_t threads = 1;            // 0 or 1: one thread (at most the CPUs); the output never depends on it
+  Strategy strategy = Strategy::Optimized;
   // Optional: another thread sets *cancel non-zero to stop the call (MeshStatus::Canceled
   // within about one triangle's encode per thread); read, never written, here.
   const uint32_t* cancel = nullptr;
 };
 
 struct MeshOutput {
-  uint8_t* data;  // compressed values; capacity >= compressed_bound()
-  uint64_t data_capacity;
-  uint32_t* byte_offsets;   // per triangle
-  uint16_t* block_formats;  // per triangle
-  uint16_t* min_max;        // per triangle decoded {min, max}
-  uint16_t* decoded;        // optional: decoded values, same layout and offsets as the input
+  uint8_t* data = nullptr;  // compressed values; capacity >= compressed_bound()
+  uint64_t data_capacity = 0;
+  uint32_t* byte_offsets = nullptr;   // per triangle
+  uint16_t* block_formats = nullptr;  // per triangle
+  uint16_t* min_max = nullptr;        // per triangle decoded {min, max}
+  uint16_t* decoded = nullptr;        // optional: decoded values, same layout and offsets as the input
 };
 
 enum class MeshStatus : uint32_t {
@@ -121,12 +124,12 @@ enum class MeshStatus : uint32_t {
 };
 
 struct MeshResult {
-  MeshStatus status;
-  uint64_t data_size;                    // bytes written to data
-  uint64_t histogram[kMaxLevel + 1][4];  // triangles per (level, block format)
-  uint32_t conflict_count;               // LevelJump: offending neighbour pairs found
-  uint32_t edge_mismatches;              // shared-edge vertices that could not be made equal (0 when watertight)
-  uint32_t gate_failures;                // triangles that met no quality gate and took the last format
+  MeshStatus status = MeshStatus::Ok;
+  uint64_t data_size = 0;                     // bytes written to data
+  uint64_t histogram[kMaxLevel + 1][4] = {};  // triangles per (level, block format)
+  uint32_t conflict_count = 0;                // LevelJump: offending neighbour pairs found
+  uint32_t edge_mismatches = 0;               // shared-edge vertices that could not be made equal (0 when watertight)
+  uint32_t gate_failures = 0;                 // triangles that met no quality gate and took the last format
 };
 
 // Upper bound of the compressed size for these levels (every triangle in its largest allowed

@@ -58,6 +58,8 @@ struct Image {
   const uint8_t* alpha_u8 = nullptr;
 };
 
+// The defaults are the initialisers (`BakeOptions{}`); the Python binding reads its defaults
+// from them (microbake.omm.DEFAULTS), so they are spelled here only.
 struct BakeOptions {
   float cutoff = 0.5f;
   Compare compare = Compare::Greater;
@@ -69,7 +71,7 @@ struct BakeOptions {
   Promotion promotion = Promotion::ForceOpaque;
   bool special_indices = true;  // uniform blocks become special indices
   bool dedup = true;            // identical UV triangles bake once, identical blocks share an OMM
-  uint32_t threads = 1;         // at most the CPUs; the output never depends on it
+  uint32_t threads = 1;         // 0 or 1: one thread (at most the CPUs); the output never depends on it
   // Optional: another thread sets *cancel non-zero to stop the bake (BakeStatus::Canceled,
   // within one bake task per thread); read, never written, here.
   const uint32_t* cancel = nullptr;

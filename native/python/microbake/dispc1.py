@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from microbake import _native, _threads
 from microbake.cancel import CancelToken
-from microbake.errors import Canceled, InputError
+from microbake.errors import InputError
 
 __all__ = [
     "BlockFormat",
@@ -43,8 +43,8 @@ __all__ = [
 
 LayoutName = Literal["bird", "umajor"]
 StrategyName = Literal["reference", "optimized"]
-_LAYOUTS = {"umajor": 1, "bird": 2}
-_STRATEGIES = {"reference": 0, "optimized": 1}
+_LAYOUTS = {"umajor": _native.DispC1Layout.UMajor, "bird": _native.DispC1Layout.BirdCurve}
+_STRATEGIES = {"reference": _native.DispC1Strategy.Reference, "optimized": _native.DispC1Strategy.Optimized}
 
 
 class BlockFormat(enum.IntEnum):
@@ -57,7 +57,8 @@ _FORMAT_NAMES = {"lvl3": BlockFormat.LVL3_PACK512, "lvl4": BlockFormat.LVL4_PACK
 
 
 class DispC1Error(InputError):
-    """Input the codec cannot take (levels, sizes, neighbours more than one level apart)."""
+    """Input the codec cannot take (levels, sizes, neighbours more than one level apart);
+    ``code``: the native ``DispC1MeshStatus`` when the mesh codec itself refused."""
 
 
 def block_level(fmt: int) -> int:
@@ -103,12 +104,12 @@ def _u16(values: npt.ArrayLike) -> npt.NDArray[np.uint16]:
 
 
 def _call(fn: Any, *args: Any) -> Any:
+    """A native call; argument errors and the codec's refusals as :class:`DispC1Error` (with
+    the native reason code, if any); :class:`~microbake.errors.Canceled` as it is."""
     try:
         return fn(*args)
     except (ValueError, IndexError) as e:
-        raise DispC1Error(str(e)) from None
-    except _native.Canceled:
-        raise Canceled("canceled") from None
+        raise DispC1Error(str(e), code=getattr(e, "code", None)) from None
 
 
 def decode_block(fmt: int, block: bytes, level: int | None = None) -> npt.NDArray[np.uint16]:
@@ -125,7 +126,8 @@ def encode_block(
     fmt: int, level: int, values: npt.ArrayLike, strategy: StrategyName = "optimized"
 ) -> tuple[bytes, npt.NDArray[np.uint16], int]:
     """One block from ``vertex_count(level)`` bird-order values: ``(block, decoded, sse)``."""
-    return _call(_native.dispc1_encode_block, int(fmt), level, _u16(values), _STRATEGIES[strategy])  # type: ignore[no-any-return]
+    e: _native.DispC1Encoded = _call(_native.dispc1_encode_block, int(fmt), level, _u16(values), _STRATEGIES[strategy])
+    return e.data, e.decoded, e.sse
 
 
 def decode_triangle(fmt: int, level: int, data: bytes, layout: LayoutName = "bird") -> npt.NDArray[np.uint16]:
@@ -136,9 +138,10 @@ def encode_triangle(
     fmt: int, level: int, values: npt.ArrayLike, layout: LayoutName = "bird", strategy: StrategyName = "optimized"
 ) -> tuple[bytes, npt.NDArray[np.uint16], int]:
     """A base triangle (``block_count`` blocks): ``(bytes, decoded, sse)``."""
-    return _call(  # type: ignore[no-any-return]
+    e: _native.DispC1Encoded = _call(
         _native.dispc1_encode_triangle, int(fmt), level, _u16(values), _LAYOUTS[layout], _STRATEGIES[strategy]
     )
+    return e.data, e.decoded, e.sse
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,26 +185,35 @@ def compress_mesh(
     if lv.size and (lv.min() < 0 or lv.max() > 5):
         raise DispC1Error("DispC1 subdivision levels are 0..5")
     offsets = None if value_offsets is None else np.ascontiguousarray(value_offsets, dtype=np.uint64).reshape(-1)
-    boundary = 2 if lossless_boundary == "even" else 1 if lossless_boundary else 0
     if max_error is not None and max_error < 0:
         raise DispC1Error("max_error must be >= 0")
-    r = _call(
+    opts = _native.DispC1CompressOptions()
+    opts.min_psnr = float(min_psnr) if max_error is None else 0.0
+    opts.max_error = -1 if max_error is None else int(max_error)
+    opts.formats = parse_formats(formats)
+    opts.lossless_boundary = 2 if lossless_boundary == "even" else 1 if lossless_boundary else 0
+    opts.threads = _threads.clamp(threads)
+    opts.strategy = _STRATEGIES[strategy]
+    r: _native.DispC1CompressedMesh = _call(
         _native.dispc1_compress_mesh,
         idx,
         lv.astype(np.uint8),
         _u16(values),
         offsets,
         _LAYOUTS[layout],
-        float(min_psnr) if max_error is None else 0.0,
-        -1 if max_error is None else int(max_error),
-        parse_formats(formats),
-        boundary,
-        _threads.clamp(threads),
-        _STRATEGIES[strategy],
+        opts,
         None if cancel is None else cancel._flag,
     )
-    data, byte_offsets, block_formats, min_max, decoded, hist, mismatches, gate_failures = r
-    return CompressedMesh(data, byte_offsets, block_formats, min_max, decoded, list(hist), mismatches, gate_failures)
+    return CompressedMesh(
+        data=r.data,
+        byte_offsets=r.byte_offsets,
+        block_formats=r.block_formats,
+        min_max=r.min_max,
+        decoded=r.decoded,
+        histogram=list(r.histogram),
+        edge_mismatches=r.edge_mismatches,
+        gate_failures=r.gate_failures,
+    )
 
 
 def decompress_mesh(

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -22,14 +22,17 @@ import numpy.typing as npt
 
 from microbake import _native, _threads, bary
 from microbake.cancel import CancelToken
-from microbake.errors import Canceled, InputError
+from microbake.errors import InputError
 
 __all__ = [
     "ADDRESS_MODES",
+    "DEFAULTS",
     "DESCRIPTOR_DTYPE",
     "MAX_LEVEL",
     "NOTHING_TO_STORE",
+    "OPTIONS",
     "USAGE_DTYPE",
+    "VOCABULARY",
     "Bake",
     "OmmError",
     "State",
@@ -38,22 +41,101 @@ __all__ = [
     "bake",
     "block_bytes",
     "decode_block",
+    "native_options",
+    "parse_address",
     "to_bary",
 ]
 
 MAX_LEVEL = 12
-
-# Numbers as NVIDIA's OMM SDK (and its reference vectors) use them.
-ADDRESS_MODES = {"wrap": 0, "mirror": 1, "clamp": 2, "border": 3, "mirror-once": 4}
-_FILTERS = {"nearest": 0, "linear": 1}
-_PROMOTIONS = {"nearest": 0, "force-opaque": 1, "force-transparent": 2}
-_COMPARES = {"gt": 0, "ge": 1}
 
 # VkMicromapTriangleEXT / D3D12 descriptor (8 bytes) and VkMicromapUsageEXT (12 bytes).
 DESCRIPTOR_DTYPE = np.dtype([("offset", "<u4"), ("subdivision_level", "<u2"), ("format", "<u2")])
 USAGE_DTYPE = np.dtype([("count", "<u4"), ("subdivision_level", "<u4"), ("format", "<u4")])
 
 AddressName = Literal["wrap", "mirror", "clamp", "border", "mirror-once"]
+
+# ---- the option set of one bake -------------------------------------------------------
+# The options are omm::BakeOptions' fields (microbake._native.OmmBakeOptions), by name; a
+# value is given in the Python vocabulary below (by the field's native type) and set on the
+# native struct by name. DEFAULTS are the C++ initialisers, read from a new native struct:
+# they are spelled in omm.h only.
+_N = _native
+VOCABULARY: dict[type, dict[Any, Any]] = {
+    _N.OmmCompare: {"gt": _N.OmmCompare.Greater, "ge": _N.OmmCompare.GreaterEqual},
+    _N.OmmFilter: {"nearest": _N.OmmFilter.Nearest, "linear": _N.OmmFilter.Linear},
+    _N.OmmAddress: {
+        "wrap": _N.OmmAddress.Wrap,
+        "mirror": _N.OmmAddress.Mirror,
+        "clamp": _N.OmmAddress.Clamp,
+        "border": _N.OmmAddress.Border,
+        "mirror-once": _N.OmmAddress.MirrorOnce,
+    },
+    _N.OmmFormat: {2: _N.OmmFormat.TwoState, 4: _N.OmmFormat.FourState},
+    _N.OmmPromotion: {
+        "nearest": _N.OmmPromotion.Nearest,
+        "force-opaque": _N.OmmPromotion.ForceOpaque,
+        "force-transparent": _N.OmmPromotion.ForceTransparent,
+    },
+}
+# Numbers as NVIDIA's OMM SDK (and its reference vectors) use them.
+ADDRESS_MODES = {name: int(mode.value) for name, mode in VOCABULARY[_N.OmmAddress].items()}
+
+_NATIVE_DEFAULTS = _native.OmmBakeOptions()
+OPTIONS: tuple[str, ...] = tuple(n for n in vars(_native.OmmBakeOptions) if not n.startswith("_"))
+
+
+def _python_value(value: Any) -> Any:
+    table = VOCABULARY.get(type(value))
+    return value if table is None else next(k for k, v in table.items() if v == value)
+
+
+DEFAULTS: dict[str, Any] = {name: _python_value(getattr(_NATIVE_DEFAULTS, name)) for name in OPTIONS}
+
+
+def parse_address(address: str | Sequence[str]) -> tuple[str, str]:
+    """``"clamp"`` (both), ``"clamp,wrap"`` or ``("clamp", "wrap")`` -> (u mode, v mode)."""
+    parts = address.split(",") if isinstance(address, str) else list(address)
+    if not 1 <= len(parts) <= 2 or any(p not in ADDRESS_MODES for p in parts):
+        raise OmmError(f"address takes one or two of {', '.join(ADDRESS_MODES)} (u,v), not {address!r}")
+    return parts[0], parts[-1]
+
+
+def _native_value(name: str, value: Any) -> Any:
+    kind = type(getattr(_NATIVE_DEFAULTS, name))
+    table = VOCABULARY.get(kind)
+    if table is not None:
+        if isinstance(value, kind):
+            return value
+        if isinstance(value, Hashable) and not isinstance(value, bool) and value in table:
+            return table[value]
+        raise OmmError(f"{name} must be one of {', '.join(map(str, table))}, not {value!r}")
+    if kind is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            raise OmmError(f"{name} is True or False, not {value!r}")
+        return bool(value)
+    if kind is int:  # threads: at most the CPUs
+        return _threads.clamp(value)
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        raise OmmError(f"{name} must be a {kind.__name__}, not {value!r}") from None
+
+
+def native_options(**options: Any) -> _native.OmmBakeOptions:
+    """A native option struct: the C++ defaults, with ``options`` (names of :data:`OPTIONS`,
+    values in the vocabulary of :data:`VOCABULARY`) set by name. ``address`` (one mode for
+    both, ``"u,v"`` or a pair) sets ``address_u`` and ``address_v``; None leaves a default."""
+    given = {k: v for k, v in options.items() if v is not None}
+    if "address" in given:
+        if "address_u" in given or "address_v" in given:
+            raise TypeError("give address or address_u / address_v, not both")
+        given["address_u"], given["address_v"] = parse_address(given.pop("address"))
+    out = _native.OmmBakeOptions()
+    for name, value in given.items():
+        if name not in DEFAULTS:
+            raise TypeError(f"unknown OMM option {name!r}; the options are {', '.join(OPTIONS)} and address")
+        setattr(out, name, _native_value(name, value))
+    return out
 
 
 class State(enum.IntEnum):
@@ -65,7 +147,8 @@ class State(enum.IntEnum):
 
 class OmmError(InputError):
     """Input the baker cannot take (levels above 12, bad indices, no UVs, a budget too small),
-    or an output it cannot make (a ``.bary`` when every triangle is uniform)."""
+    or an output it cannot make (a ``.bary`` when every triangle is uniform); ``code``: the
+    native ``OmmBakeStatus`` when the baker itself refused."""
 
 
 NOTHING_TO_STORE = "nothing to store: every triangle is uniform (special indices only), a .bary needs at least one OMM"
@@ -88,48 +171,6 @@ def _images(alpha: npt.ArrayLike | Sequence[npt.ArrayLike]) -> list[npt.NDArray[
     if not out:
         raise OmmError("at least one alpha image is needed")
     return out
-
-
-def _options(
-    *,
-    cutoff: float,
-    compare: str,
-    opaque_above: bool,
-    filter: str,
-    address: AddressName | tuple[AddressName, AddressName],
-    border_alpha: float,
-    format: int,
-    promotion: str,
-    special_indices: bool,
-    dedup: bool,
-    threads: int,
-) -> tuple[Any, ...]:
-    au, av = (address, address) if isinstance(address, str) else address
-    for name, table, value in (
-        ("compare", _COMPARES, compare),
-        ("filter", _FILTERS, filter),
-        ("address", ADDRESS_MODES, au),
-        ("address", ADDRESS_MODES, av),
-        ("promotion", _PROMOTIONS, promotion),
-    ):
-        if value not in table:
-            raise OmmError(f"{name} must be one of {', '.join(table)}, not {value!r}")
-    if format not in (2, 4):
-        raise OmmError(f"format is 2 (2-state) or 4 (4-state), not {format!r}")
-    return (
-        float(cutoff),
-        _COMPARES[compare],
-        bool(opaque_above),
-        _FILTERS[filter],
-        ADDRESS_MODES[au],
-        ADDRESS_MODES[av],
-        float(border_alpha),
-        1 if format == 2 else 2,
-        _PROMOTIONS[promotion],
-        bool(special_indices),
-        bool(dedup),
-        _threads.clamp(threads),
-    )
 
 
 def auto_levels(
@@ -273,36 +314,29 @@ def bake(
     alpha: npt.ArrayLike | Sequence[npt.ArrayLike],
     *,
     level: int | npt.ArrayLike = 4,
-    format: int = 4,
-    cutoff: float = 0.5,
-    compare: Literal["gt", "ge"] = "gt",
-    opaque_above: bool = True,
-    filter: Literal["linear", "nearest"] = "linear",
-    address: AddressName | tuple[AddressName, AddressName] = "wrap",
-    border_alpha: float = 0.0,
-    promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque",
-    special_indices: bool = True,
-    dedup: bool = True,
     max_array_bytes: int | None = None,
-    threads: int = 1,
     progress: Callable[[int, int], None] | None = None,
     cancel: CancelToken | None = None,
+    **options: Any,
 ) -> Bake:
     """Bakes one primitive.
 
     ``indices``: ``(T, 3)`` vertex ids; ``uvs``: ``(V, 2)`` float texture coordinates with
     v = 0 at the image's first row; ``alpha``: ``(H, W)`` float or uint8 (byte / 255), or a
     list of mips that a known state must hold in; ``level``: one level for all triangles or
-    one per triangle (see :func:`auto_levels`). ``compare``: opaque when alpha > cutoff
-    ("gt", NVIDIA's default) or >= ("ge", glTF MASK), decided exactly (uint8 alpha in byte
-    units against 255 * cutoff): a point at the cutoff is transparent under "gt", opaque
-    under "ge", and a micro-triangle that touches it and is on the other side elsewhere is
-    unknown. ``max_array_bytes`` lowers the highest
+    one per triangle (see :func:`auto_levels`). ``max_array_bytes`` lowers the highest
     levels one step at a time until the array data fits (never making a state wrong).
     ``progress(done, total)`` is called from this thread while the bake runs (once the total
     is known) and at its end; an exception it raises stops the native bake and propagates.
     ``cancel``: a :class:`~microbake.cancel.CancelToken` another thread may cancel, which
     makes the call raise :class:`~microbake.errors.Canceled` within one bake task per thread.
+
+    ``options``: omm::BakeOptions by name (:data:`OPTIONS`, defaults :data:`DEFAULTS`, what
+    each means in ``microbake.api.models.OmmParams``), e.g. ``format=2``, ``compare="ge"``,
+    ``address="clamp,wrap"``. ``compare``: opaque when alpha > cutoff ("gt", NVIDIA's
+    default) or >= ("ge", glTF MASK), decided exactly (uint8 alpha in byte units against
+    255 * cutoff): a point at the cutoff is transparent under "gt", opaque under "ge", and a
+    micro-triangle that touches it and is on the other side elsewhere is unknown.
     """
     idx = np.ascontiguousarray(indices, dtype=np.int64).reshape(-1)
     if idx.size % 3:
@@ -321,61 +355,56 @@ def bake(
         raise OmmError(f"levels: {lv.size} given for {count} triangles")
     if lv.size and (lv.min() < 0 or lv.max() > MAX_LEVEL):
         raise OmmError(f"subdivision levels are 0..{MAX_LEVEL}, got {int(lv.max())}")
-    opts = _options(
-        cutoff=cutoff,
-        compare=compare,
-        opaque_above=opaque_above,
-        filter=filter,
-        address=address,
-        border_alpha=border_alpha,
-        format=format,
-        promotion=promotion,
-        special_indices=special_indices,
-        dedup=dedup,
-        threads=threads,
-    )
+    opts = native_options(**options)
     images = _images(alpha)
     levels = lv.astype(np.uint8)
     idx32 = idx.astype(np.uint32)
     while True:
-        try:
-            arr, desc, index, states, nonfinite, bakes = _run_native(
-                idx32, uv, levels, images, opts, progress, cancel or CancelToken()
-            )
-        except ValueError as e:
-            raise OmmError(str(e)) from None
-        except _native.Canceled:
-            raise Canceled("canceled") from None
-        if max_array_bytes is None or len(arr) <= max_array_bytes:
+        r = _run_native(idx32, uv, levels, images, opts, progress, cancel or CancelToken())
+        if max_array_bytes is None or len(r.array) <= max_array_bytes:
             break
         top = int(levels.max())
         if top == 0:
-            raise OmmError(f"array budget too small: {max_array_bytes} bytes given, {len(arr)} needed even at level 0")
+            raise OmmError(
+                f"array budget too small: {max_array_bytes} bytes given, {len(r.array)} needed even at level 0"
+            )
         levels = np.minimum(levels, top - 1).astype(np.uint8)
     return Bake(
-        format=format,
-        array=arr,
-        descriptors=np.frombuffer(desc, DESCRIPTOR_DTYPE).copy(),
-        indices=index,
+        format=_python_value(opts.format),
+        array=r.array,
+        descriptors=np.frombuffer(r.descriptors, DESCRIPTOR_DTYPE).copy(),
+        indices=r.indices,
         levels=levels,
-        state_counts=tuple(int(s) for s in states),  # type: ignore[arg-type]
-        nonfinite_triangles=int(nonfinite),
-        bakes=int(bakes),
+        state_counts=r.states,
+        nonfinite_triangles=r.nonfinite_triangles,
+        bakes=r.bakes,
     )
 
 
-def _run_native(idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress: Any, cancel: CancelToken) -> Any:
+def _call_native(fn: Callable[..., Any], *args: Any) -> Any:
+    """A native call; its argument errors and refusals as :class:`OmmError` (with the native
+    reason code, if any); :class:`~microbake.errors.Canceled` as it is."""
+    try:
+        return fn(*args)
+    except ValueError as e:  # InputError with the OmmBakeStatus, or an argument check
+        raise OmmError(str(e), code=getattr(e, "code", None)) from None
+
+
+def _run_native(
+    idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress: Any, cancel: CancelToken
+) -> _native.OmmBake:
     """The native bake; with ``progress``, on a thread of its own (it releases the GIL) while
     this one reports its counters (nothing until the total is known). If ``progress`` raises,
     the native bake is canceled and joined before the exception goes on."""
     if progress is None:
-        return _native.omm_bake(idx, uv, levels, images, opts, None, cancel._flag)
+        result: _native.OmmBake = _call_native(_native.omm_bake, idx, uv, levels, images, opts, None, cancel._flag)
+        return result
     counter = np.zeros(2, np.uint64)
     box: dict[str, Any] = {}
 
     def run() -> None:
         try:
-            box["result"] = _native.omm_bake(idx, uv, levels, images, opts, counter, cancel._flag)
+            box["result"] = _call_native(_native.omm_bake, idx, uv, levels, images, opts, counter, cancel._flag)
         except BaseException as e:  # handed to the caller's thread
             box["error"] = e
 
@@ -393,18 +422,17 @@ def _run_native(idx: Any, uv: Any, levels: Any, images: Any, opts: Any, progress
         raise
     if "error" in box:
         raise box["error"]
-    return box["result"]
+    result = box["result"]
+    return result
 
 
 def alpha_ranges(
     triangles: npt.ArrayLike,
     alpha: npt.ArrayLike | Sequence[npt.ArrayLike],
-    *,
-    filter: Literal["linear", "nearest"] = "linear",
-    address: AddressName | tuple[AddressName, AddressName] = "wrap",
-    border_alpha: float = 0.0,
+    **options: Any,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``.
+    """Exact (min, max) of the sampled alpha over each closed UV triangle ``(N, 3, 2)``, for
+    the sampler of ``options`` (as :func:`bake`'s: ``filter``, ``address``, ``border_alpha``).
 
     A uint8 image is evaluated in byte units and divided by 255 at the end (correctly
     rounded), so a bilinear value that is exactly k / 255 - a tie with a cutoff of that
@@ -412,20 +440,7 @@ def alpha_ranges(
     uv = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1)
     if uv.size % 6:
         raise OmmError("triangles are (N, 3, 2) texture coordinates")
-    opts = _options(
-        cutoff=0.5,
-        compare="gt",
-        opaque_above=True,
-        filter=filter,
-        address=address,
-        border_alpha=border_alpha,
-        format=4,
-        promotion="force-opaque",
-        special_indices=True,
-        dedup=True,
-        threads=1,
-    )
-    lo, hi = _native.omm_alpha_ranges(uv, _images(alpha), opts)
+    lo, hi = _call_native(_native.omm_alpha_ranges, uv, _images(alpha), native_options(**options))
     return lo, hi
 
 

@@ -8,9 +8,12 @@ so the same cache key.
 from __future__ import annotations
 
 import datetime as dt
+import re
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from microbake import omm
 
 __all__ = [
     "Asset",
@@ -61,24 +64,56 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class OmmParams(_Strict):
-    """The opacity baker's options (see `microbake omm bake`)."""
+_D = omm.DEFAULTS  # omm::BakeOptions' initialisers, in the Python vocabulary
+_MODE = "|".join(re.escape(m) for m in omm.ADDRESS_MODES)
 
-    level: int | None = Field(None, ge=0, le=12, description="Fixed level; default 4 unless auto")
-    auto: bool = False
-    texels_per_microtri: float = Field(2.0, gt=0)
-    max_level: int = Field(8, ge=0, le=12)
-    format: Literal[2, 4] = 4
-    cutoff: float | None = Field(None, ge=0, le=1)
-    compare: Literal["gt", "ge"] | None = None
-    filter: Literal["linear", "nearest"] | None = None
-    address: Literal["wrap", "mirror", "clamp", "border", "mirror-once"] | None = None
-    promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque"
-    include_blend: bool = False
-    mips: int = Field(1, ge=1, le=16)
-    max_array_bytes: int | None = Field(None, ge=0)
-    special_indices: bool = True
-    dedup: bool = True
+
+class OmmParams(_Strict):
+    """The opacity baker's options: the one place each is spelled. The omm job's params and
+    the options of `microbake omm bake` are these fields; the bake options among them
+    (those of microbake.omm.OPTIONS, plus address) reach omm::BakeOptions by name, and their
+    defaults are its C++ initialisers (None: what the asset file says)."""
+
+    level: int | None = Field(None, ge=0, le=12, description="Subdivision level 0..12 (default 4, unless auto).")
+    auto: bool = Field(False, description="Levels from texel density instead of level.")
+    texels_per_microtri: float = Field(2.0, gt=0, description="auto: texels per micro-triangle.")
+    max_level: int = Field(8, ge=0, le=12, description="auto: the highest level.")
+    format: Literal[2, 4] = Field(_D["format"], description="2 (2-state) or 4 (4-state).")
+    cutoff: float | None = Field(None, ge=0, le=1, description="Alpha cutoff (default: the material's; OBJ 0.5).")
+    compare: Literal["gt", "ge"] | None = Field(
+        None, description="Opaque when alpha > (gt) or >= (ge) the cutoff (default: glTF ge, OBJ gt)."
+    )
+    opaque_above: bool = Field(_D["opaque_above"], description="False: the side below the cutoff is the opaque one.")
+    filter: Literal["linear", "nearest"] | None = Field(
+        None, description="Texture filter, linear or nearest (default: the sampler's; OBJ linear)."
+    )
+    address: str | None = Field(
+        None,
+        pattern=f"^({_MODE})(,({_MODE}))?$",
+        description="Address mode, one or u,v: "
+        + ", ".join(omm.ADDRESS_MODES)
+        + " (default: the sampler's; OBJ wrap).",
+    )
+    border_alpha: float = Field(_D["border_alpha"], ge=0, le=1, description="Alpha outside the image (border).")
+    promotion: Literal["force-opaque", "force-transparent", "nearest"] = Field(
+        _D["promotion"], description="2-state unknowns: force-opaque, force-transparent or nearest."
+    )
+    include_blend: bool = Field(False, description="Bake BLEND materials too (cutoff 0.5).")
+    mips: int = Field(1, ge=1, le=16, description="A known state holds in mips 0..N-1.")
+    max_array_bytes: int | None = Field(None, ge=0, description="Lower levels until the array data fits.")
+    special_indices: bool = Field(
+        _D["special_indices"], description="Uniform triangles get a special index instead of a block."
+    )
+    dedup: bool = Field(_D["dedup"], description="Identical UV triangles bake once, identical blocks share an OMM.")
+
+    @field_validator("address")
+    @classmethod
+    def _one_mode_for_both(cls, value: str | None) -> str | None:
+        """ "clamp,clamp" is "clamp": equal params, equal cache keys."""
+        if value is None:
+            return None
+        u, v = omm.parse_address(value)
+        return u if u == v else f"{u},{v}"
 
 
 class DmmParams(_Strict):

@@ -20,7 +20,10 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from pydantic import ValidationError
+
 from microbake import __version__, bary, dmm, images, omm, omm_assets
+from microbake.api.models import OmmParams
 from microbake.cancel import CancelToken
 from microbake.errors import InputError, LimitExceeded
 
@@ -150,6 +153,15 @@ def _input_names(text: str, work: Path, files: dict[Path, str]) -> str:
     return text
 
 
+def _omm_params(params: dict[str, Any]) -> OmmParams:
+    """The job's params as the model spells them (the worker's own, ``_threads``, aside):
+    every option reaches the baker by its name there."""
+    try:
+        return OmmParams.model_validate({k: v for k, v in params.items() if not k.startswith("_")})
+    except ValidationError as e:
+        raise JobInputError(f"params: {e.errors()[0]['loc']}: {e.errors()[0]['msg']}") from None
+
+
 def _omm(
     files: dict[str, Path],
     names: dict[str, str],
@@ -194,21 +206,7 @@ def _omm(
         asset = omm_assets.bake_asset(
             path,
             texture=texture,
-            level=params["level"],
-            auto=params["auto"],
-            texels_per_microtri=params["texels_per_microtri"],
-            max_level=params["max_level"],
-            format=params["format"],
-            cutoff=params["cutoff"],
-            compare=params["compare"],
-            filter=params["filter"],
-            address=params["address"],
-            promotion=params["promotion"],
-            include_blend=params["include_blend"],
-            mips=params["mips"],
-            max_array_bytes=params["max_array_bytes"],
-            special_indices=params["special_indices"],
-            dedup=params["dedup"],
+            **_omm_params(params).model_dump(),
             threads=params.get("_threads", 1),
             progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
             max_pixels=limits.max_image_pixels,

@@ -5,76 +5,37 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Literal, cast
+from typing import Annotated, Any
 
 import typer
 
 from microbake import gltf, images, omm, omm_assets
-from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, write_output
+from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, model_options, write_output
+from microbake.api.models import OmmParams
 from microbake.errors import InputError
 
 omm_app = typer.Typer(help="Bake opacity micromaps (OMM).", no_args_is_help=True)
 
-_ADDRESS_HELP = "Address mode, one or u,v: " + ", ".join(omm.ADDRESS_MODES) + " [default: the sampler's]."
-
 
 @omm_app.command("bake")
+@model_options(OmmParams)
 def bake_cmd(
     mesh: Annotated[Path, typer.Argument(help="A .gltf, .glb or .obj.", show_default=False)],
     texture: Annotated[Path | None, typer.Option("--texture", help="Alpha texture (for an OBJ).")] = None,
-    level: Annotated[int | None, typer.Option("--level", help="Subdivision level 0..12 [default: 4].")] = None,
-    auto: Annotated[bool, typer.Option("--auto", help="Levels from texel density instead of --level.")] = False,
-    texels: Annotated[float, typer.Option("--texels-per-microtri", help="--auto: texels per micro-triangle.")] = 2.0,
-    max_level: Annotated[int, typer.Option("--max-level", help="--auto: the highest level.")] = 8,
-    fmt: Annotated[int, typer.Option("--format", help="2 (2-state) or 4 (4-state).")] = 4,
-    cutoff: Annotated[float | None, typer.Option("--cutoff", help="Alpha cutoff [default: the material's].")] = None,
-    compare: Annotated[
-        str | None, typer.Option("--compare", help="Opaque when alpha > (gt) or >= (ge) the cutoff [glTF: ge].")
-    ] = None,
-    filt: Annotated[str | None, typer.Option("--filter", help="linear or nearest [default: the sampler's].")] = None,
-    address: Annotated[str | None, typer.Option("--address", help=_ADDRESS_HELP)] = None,
-    promotion: Annotated[
-        str, typer.Option("--promotion", help="Unknowns: force-opaque, force-transparent or nearest.")
-    ] = "force-opaque",
-    include_blend: Annotated[bool, typer.Option("--include-blend", help="Bake BLEND materials too (cutoff 0.5).")] = (
-        False
-    ),
-    mips: Annotated[int, typer.Option("--mips", help="A known state holds in mips 0..N-1.", min=1)] = 1,
-    budget: Annotated[
-        int | None, typer.Option("--max-array-bytes", help="Lower levels until the array data fits.", min=0)
-    ] = None,
-    no_special: Annotated[
-        bool, typer.Option("--no-special-indices", help="Uniform triangles get a block, not a special index.")
-    ] = False,
-    no_dedup: Annotated[bool, typer.Option("--no-dedup", help="Bake and store every triangle on its own.")] = False,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="OUT.gltf, OUT.glb or OUT.bary.")] = None,
     raw_dir: Annotated[Path | None, typer.Option("--raw-dir", help="Write the API-ready arrays here.")] = None,
     stats_json: Annotated[Path | None, typer.Option("--stats-json", help="Write the stats as JSON here.")] = None,
     preview: Annotated[Path | None, typer.Option("--preview", help="PNG of the states over the UV square.")] = None,
     threads: Annotated[int, typer.Option("--threads", help="Worker threads (output never depends on it).", min=1)] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
+    *,
+    params: OmmParams,
 ) -> None:
-    """Bake every MASK primitive (glTF) or the OBJ; write glTF with EXT_mesh_opacity_micromap or .bary."""
-    if level is not None and auto:
+    """Bake every MASK primitive (glTF) or the OBJ; write glTF with EXT_mesh_opacity_micromap or .bary.
+
+    The bake options are those of an omm job's params (microbake.api.models.OmmParams)."""
+    if params.level is not None and params.auto:
         fail("--level and --auto exclude each other", code=2)
-    if level is not None and not 0 <= level <= omm.MAX_LEVEL:
-        fail(f"--level must be 0..{omm.MAX_LEVEL}, not {level}", code=2)
-    if not 0 <= max_level <= omm.MAX_LEVEL:
-        fail(f"--max-level must be 0..{omm.MAX_LEVEL}, not {max_level}", code=2)
-    if fmt not in (2, 4):
-        fail(f"--format is 2 or 4, not {fmt}", code=2)
-    if compare not in (None, "gt", "ge"):
-        fail(f"--compare is gt or ge, not {compare!r}", code=2)
-    if filt not in (None, "linear", "nearest"):
-        fail(f"--filter is linear or nearest, not {filt!r}", code=2)
-    if promotion not in ("force-opaque", "force-transparent", "nearest"):
-        fail(f"--promotion is force-opaque, force-transparent or nearest, not {promotion!r}", code=2)
-    modes: Any = None
-    if address is not None:
-        parts = address.split(",")
-        if len(parts) > 2 or any(p not in omm.ADDRESS_MODES for p in parts):
-            fail(f"--address takes one or two of {', '.join(omm.ADDRESS_MODES)} (u,v), not {address!r}", code=2)
-        modes = (parts[0], parts[-1])
     if output is not None and output.suffix.lower() not in (".gltf", ".glb", ".bary"):
         fail(f"-o must end in .gltf, .glb or .bary, not {output.name!r}", code=2)
     if output is not None and output.suffix.lower() != ".bary" and mesh.suffix.lower() == ".obj":
@@ -86,27 +47,7 @@ def bake_cmd(
 
     progress = _progress_bar()
     try:
-        asset = omm_assets.bake_asset(
-            mesh,
-            texture=texture,
-            level=level,
-            auto=auto,
-            texels_per_microtri=texels,
-            max_level=max_level,
-            format=fmt,
-            cutoff=cutoff,
-            compare=cast(Literal["gt", "ge"] | None, compare),
-            filter=cast(Literal["linear", "nearest"] | None, filt),
-            address=modes,
-            promotion=cast(Literal["force-opaque", "force-transparent", "nearest"], promotion),
-            include_blend=include_blend,
-            mips=mips,
-            max_array_bytes=budget,
-            special_indices=not no_special,
-            dedup=not no_dedup,
-            threads=threads,
-            progress=progress,
-        )
+        asset = omm_assets.bake_asset(mesh, texture=texture, **params.model_dump(), threads=threads, progress=progress)
     except images.ImageError as e:
         fail(str(e), code=EXIT_UNREADABLE)
     except gltf.GltfError as e:

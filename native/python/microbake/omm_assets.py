@@ -245,27 +245,20 @@ def bake_asset(
     auto: bool = False,
     texels_per_microtri: float = 2.0,
     max_level: int = 8,
-    format: int = 4,
-    cutoff: float | None = None,
-    compare: Literal["gt", "ge"] | None = None,
-    filter: Literal["linear", "nearest"] | None = None,
-    address: Any = None,
-    promotion: Literal["force-opaque", "force-transparent", "nearest"] = "force-opaque",
     include_blend: bool = False,
     mips: int = 1,
     max_array_bytes: int | None = None,
-    special_indices: bool = True,
-    dedup: bool = True,
-    threads: int = 1,
     progress: Callable[[float, int, str], None] | None = None,
     max_pixels: int = images.MAX_PIXELS,
     max_bytes: int = gltf.MAX_BYTES,
     max_triangles: int = MAX_TRIANGLES,
+    **options: Any,
 ) -> AssetBake:
     """Bakes every eligible primitive of a glTF/GLB, or an OBJ with ``texture``.
 
     ``level`` (default 4) or ``auto`` (from texel density, see :func:`omm.auto_levels`);
-    ``cutoff`` / ``compare`` / ``filter`` / ``address`` override what the file says.
+    ``options``: :func:`omm.bake`'s (``format``, ``threads``, ...), where ``cutoff`` /
+    ``compare`` / ``filter`` / ``address`` override what the file says (None: the file's).
     ``progress(done, total, what)``: ``done`` primitives of ``total`` (fractional while one
     bakes, from the baker's own counters), ``what`` the primitive.
     Limits, each checked before the allocation it bounds (:class:`~microbake.errors.LimitExceeded`):
@@ -275,69 +268,96 @@ def bake_asset(
     path = Path(mesh)
     if level is not None and not 0 <= level <= omm.MAX_LEVEL:
         raise omm.OmmError(f"subdivision level must be 0..{omm.MAX_LEVEL}, not {level}")
-    common: dict[str, Any] = {
-        "format": format,
-        "promotion": promotion,
-        "max_array_bytes": max_array_bytes,
-        "special_indices": special_indices,
-        "dedup": dedup,
-        "threads": threads,
-    }
-
-    def levels_for(idx: npt.NDArray[np.uint32], uv: npt.NDArray[np.float32], shape: tuple[int, int]) -> Any:
-        if auto:
-            return omm.auto_levels(
-                idx, uv, shape[1], shape[0], texels_per_microtri=texels_per_microtri, max_level=max_level
-            )
-        return 4 if level is None else level
-
-    warnings: list[str] = []
+    omm.native_options(**options)  # unknown names and bad values fail before any file is read
+    run = _Run(level, auto, texels_per_microtri, max_level, mips, max_array_bytes, progress, options)
     if path.suffix.lower() == ".obj":
         if texture is None:
             raise omm.OmmError(f"{path}: an OBJ needs --texture (the alpha image)")
-        idx, uv = read_obj(path, max_triangles=max_triangles)
-        a = images.load_alpha(texture, max_pixels=max_pixels)
-        if not a.has_alpha:
-            warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
-        # one 8-bit image: its bytes, compared with the cutoff exactly
-        chain = [a.alpha_u8] if mips == 1 and a.alpha_u8 is not None else images.mip_chain(a.alpha, mips)
-        if progress:
-            progress(0, 1, f"{path.name}")
-        b = omm.bake(
+        return _bake_obj(path, Path(texture), run, max_pixels, max_triangles)
+    if path.suffix.lower() not in (".gltf", ".glb"):
+        raise omm.OmmError(f"{path}: meshes are .gltf, .glb or .obj")
+    return _bake_gltf(path, run, include_blend, max_pixels, max_bytes, max_triangles)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """What every primitive of one bake_asset call is baked with."""
+
+    level: int | None
+    auto: bool
+    texels_per_microtri: float
+    max_level: int
+    mips: int
+    max_array_bytes: int | None
+    progress: Callable[[float, int, str], None] | None
+    options: dict[str, Any]  # omm.bake's; None values: the file's
+
+    def levels(self, idx: npt.NDArray[np.uint32], uv: npt.NDArray[np.float32], shape: tuple[int, ...]) -> Any:
+        if self.auto:
+            return omm.auto_levels(
+                idx, uv, shape[1], shape[0], texels_per_microtri=self.texels_per_microtri, max_level=self.max_level
+            )
+        return 4 if self.level is None else self.level
+
+    def chain(self, alpha: npt.NDArray[np.float32], exact_bytes: npt.NDArray[np.uint8] | None) -> list[Any]:
+        """One 8-bit image: its bytes, compared with the cutoff exactly; else the float mips."""
+        return [exact_bytes] if self.mips == 1 and exact_bytes is not None else images.mip_chain(alpha, self.mips)
+
+    def bake(
+        self, idx: Any, uv: Any, chain: list[Any], shape: tuple[int, ...], k: int, total: int, what: str, **file: Any
+    ) -> omm.Bake:
+        """Primitive k of total: the caller's options over the file's (``file``)."""
+        given = {name: value for name, value in self.options.items() if value is not None}
+        return omm.bake(
             idx,
             uv,
             chain,
-            level=levels_for(idx, uv, a.alpha.shape),
-            cutoff=0.5 if cutoff is None else cutoff,
-            compare=compare or "gt",
-            filter=filter or "linear",
-            address=address or "wrap",
-            progress=_within(progress, 0, 1, path.name),
-            **common,
+            level=self.levels(idx, uv, shape),
+            max_array_bytes=self.max_array_bytes,
+            progress=_within(self.progress, k, total, what),
+            **{**file, **given},
         )
-        if progress:
-            progress(1, 1, f"{path.name}")
-        _nonfinite_warning(b, path.name, warnings)
-        single = BakedPrimitive(
-            0,
-            0,
-            path.stem,
-            None,
-            "MASK",
-            0.5 if cutoff is None else cutoff,
-            compare or "gt",
-            str(texture),
-            b,
-            uv,
-            idx,
-            a.alpha.shape,
-        )
-        return AssetBake(path, "obj", None, [single], warnings)
 
-    if path.suffix.lower() not in (".gltf", ".glb"):
-        raise omm.OmmError(f"{path}: meshes are .gltf, .glb or .obj")
-    doc = gltf.load(path, max_bytes=max_bytes)
-    js = doc.json
+    def report(self, done: float, total: int, what: str) -> None:
+        if self.progress:
+            self.progress(done, total, what)
+
+
+def _bake_obj(path: Path, texture: Path, run: _Run, max_pixels: int, max_triangles: int) -> AssetBake:
+    """An OBJ and its texture: one primitive; the baker's defaults where the caller gave none."""
+    warnings: list[str] = []
+    idx, uv = read_obj(path, max_triangles=max_triangles)
+    a = images.load_alpha(texture, max_pixels=max_pixels)
+    if not a.has_alpha:
+        warnings.append(f"{texture}: the texture has no alpha channel; the result is fully opaque")
+    run.report(0, 1, path.name)
+    b = run.bake(idx, uv, run.chain(a.alpha, a.alpha_u8), a.alpha.shape, 0, 1, path.name)
+    run.report(1, 1, path.name)
+    _nonfinite_warning(b, path.name, warnings)
+    cutoff = run.options.get("cutoff")
+    compare = run.options.get("compare")
+    single = BakedPrimitive(
+        0,
+        0,
+        path.stem,
+        None,
+        "MASK",
+        omm.DEFAULTS["cutoff"] if cutoff is None else cutoff,
+        omm.DEFAULTS["compare"] if compare is None else compare,
+        str(texture),
+        b,
+        uv,
+        idx,
+        a.alpha.shape,
+    )
+    return AssetBake(path, "obj", None, [single], warnings)
+
+
+def _gltf_jobs(
+    path: Path, js: dict[str, Any], include_blend: bool, max_triangles: int, warnings: list[str]
+) -> list[tuple[int, int, dict[str, Any], dict[str, Any]]]:
+    """(mesh, primitive, its JSON, its material) of every primitive to bake, from the JSON
+    alone: the triangle limit is checked before any accessor is read."""
     jobs: list[tuple[int, int, dict[str, Any], dict[str, Any]]] = []
     for mi, m in enumerate(js.get("meshes", [])):
         for pi, prim in enumerate(m.get("primitives", [])):
@@ -356,58 +376,71 @@ def bake_asset(
                 continue
             jobs.append((mi, pi, prim, mat))
     triangles = 0
-    for _mi, _pi, prim, _mat in jobs:  # from the JSON: before any accessor is read
+    for _mi, _pi, prim, _mat in jobs:
         ref = prim["indices"] if "indices" in prim else prim.get("attributes", {}).get("POSITION")
         triangles += js["accessors"][ref]["count"] // 3 if ref is not None else 0
     if triangles > max_triangles:
         raise _too_many(path, max_triangles)
     if not jobs:
         warnings.append(f"{path}: no primitive with alphaMode MASK" + ("" if include_blend else " (BLEND skipped)"))
+    return jobs
+
+
+def _primitive_mesh(
+    path: Path, doc: gltf.Document, prim: dict[str, Any], tex_ref: dict[str, Any] | None, where: str
+) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
+    """(triangles, UVs) of a primitive: the TEXCOORD set its texture names, transformed."""
+    tt = (tex_ref or {}).get("extensions", {}).get("KHR_texture_transform", {})
+    set_index = int(tt.get("texCoord", (tex_ref or {}).get("texCoord", 0)))
+    attr = f"TEXCOORD_{set_index}"
+    if attr not in prim.get("attributes", {}):
+        raise omm.OmmError(f"{path}: {where} has no {attr} (no UVs to bake over)")
+    uv = np.asarray(doc.accessor(prim["attributes"][attr], "VEC2"), np.float32).reshape(-1, 2)
+    if tt:
+        uv = _texture_transform(uv, tt)
+    if "indices" in prim:
+        flat = np.asarray(doc.accessor(prim["indices"], "SCALAR"), np.int64).reshape(-1)
+    else:
+        flat = np.arange(len(uv), dtype=np.int64)
+    return flat[: len(flat) // 3 * 3].reshape(-1, 3).astype(np.uint32), uv
+
+
+def _sampler(js: dict[str, Any], t: dict[str, Any]) -> dict[str, Any]:
+    """The texture's sampler as bake options: address modes and filter."""
+    sampler = js.get("samplers", [])[t["sampler"]] if "sampler" in t else {}
+    return {
+        "address_u": _WRAP.get(sampler.get("wrapS", 10497), "wrap"),
+        "address_v": _WRAP.get(sampler.get("wrapT", 10497), "wrap"),
+        "filter": "nearest" if sampler.get("magFilter") in _NEAREST_FILTERS else "linear",
+    }
+
+
+def _bake_gltf(
+    path: Path, run: _Run, include_blend: bool, max_pixels: int, max_bytes: int, max_triangles: int
+) -> AssetBake:
+    """Every MASK (and, with include_blend, BLEND) primitive: alpha from its material."""
+    warnings: list[str] = []
+    doc = gltf.load(path, max_bytes=max_bytes)
+    js = doc.json
+    jobs = _gltf_jobs(path, js, include_blend, max_triangles, warnings)
     cache: dict[tuple[int, int | None], images.Alpha] = {}
     baked: list[BakedPrimitive] = []
     for k, (mi, pi, prim, mat) in enumerate(jobs):
         where = f"mesh {mi} primitive {pi}"
-        if progress:
-            progress(k, len(jobs), where)
+        run.report(k, len(jobs), where)
         pbr = mat.get("pbrMetallicRoughness", {})
         factor = float(pbr.get("baseColorFactor", [1, 1, 1, 1])[3])
         tex_ref = pbr.get("baseColorTexture")
-        tt = (tex_ref or {}).get("extensions", {}).get("KHR_texture_transform", {})
-        set_index = int(tt.get("texCoord", (tex_ref or {}).get("texCoord", 0)))
-        attr = f"TEXCOORD_{set_index}"
-        if attr not in prim.get("attributes", {}):
-            raise omm.OmmError(f"{path}: {where} has no {attr} (no UVs to bake over)")
-        uv = np.asarray(doc.accessor(prim["attributes"][attr], "VEC2"), np.float32).reshape(-1, 2)
-        if tt:
-            uv = _texture_transform(uv, tt)
-        if "indices" in prim:
-            flat = np.asarray(doc.accessor(prim["indices"], "SCALAR"), np.int64).reshape(-1)
-        else:
-            flat = np.arange(len(uv), dtype=np.int64)
-        idx = flat[: len(flat) // 3 * 3].reshape(-1, 3).astype(np.uint32)
-        mode_u: Any = "wrap"
-        mode_v: Any = "wrap"
-        filt: Any = "linear"
+        idx, uv = _primitive_mesh(path, doc, prim, tex_ref, where)
+        sampler: dict[str, Any] = {"address_u": "wrap", "address_v": "wrap", "filter": "linear"}
         tex_name = "(no texture: baseColorFactor alpha)"
+        exact_bytes = None
         if tex_ref is not None:
             t = js["textures"][tex_ref["index"]]
             if "source" not in t:
                 raise omm.OmmError(f"{path}: texture {tex_ref['index']} has no source image (an extension image?)")
-            sampler = js.get("samplers", [])[t["sampler"]] if "sampler" in t else {}
-            mode_u, mode_v = (
-                _WRAP.get(sampler.get("wrapS", 10497), "wrap"),
-                _WRAP.get(sampler.get("wrapT", 10497), "wrap"),
-            )
-            filt = "nearest" if sampler.get("magFilter") in _NEAREST_FILTERS else "linear"
-            key = (t["source"], None)
-            if key not in cache:
-                on_disk = doc.image_file(t["source"])
-                if on_disk is not None:
-                    cache[key] = images.load_alpha(on_disk, max_pixels=max_pixels)
-                else:
-                    data, suffix, name = doc.image(t["source"])
-                    cache[key] = images.load_alpha_bytes(data, suffix, name, max_pixels=max_pixels)
-            a = cache[key]
+            sampler = _sampler(js, t)
+            a = _texture_alpha(doc, t["source"], cache, max_pixels)
             tex_name = a.source
             if not a.has_alpha and mat.get("alphaMode") == "MASK":
                 warnings.append(
@@ -418,27 +451,14 @@ def bake_asset(
             exact_bytes = a.alpha_u8 if factor == 1.0 else None
         else:
             alpha = np.full((1, 1), factor, np.float32)
-            exact_bytes = None
-        cut = (
-            cutoff
-            if cutoff is not None
-            else (0.5 if mat.get("alphaMode") == "BLEND" else float(mat.get("alphaCutoff", 0.5)))
-        )
-        cmp_ = compare or "ge"
-        # one 8-bit image at factor 1: its bytes, compared with the cutoff exactly
-        chain = [exact_bytes] if mips == 1 and exact_bytes is not None else images.mip_chain(alpha, mips)
-        b = omm.bake(
-            idx,
-            uv,
-            chain,
-            level=levels_for(idx, uv, alpha.shape),
-            cutoff=cut,
-            compare=cmp_,
-            filter=filter or filt,
-            address=address or (mode_u, mode_v),
-            progress=_within(progress, k, len(jobs), where),
-            **common,
-        )
+        cutoff = run.options.get("cutoff")
+        if cutoff is None:
+            cutoff = 0.5 if mat.get("alphaMode") == "BLEND" else float(mat.get("alphaCutoff", 0.5))
+        compare = run.options.get("compare") or "ge"
+        if run.options.get("address") is not None:  # the caller's modes replace the sampler's
+            sampler.pop("address_u"), sampler.pop("address_v")
+        chain = run.chain(alpha, exact_bytes)
+        b = run.bake(idx, uv, chain, alpha.shape, k, len(jobs), where, **sampler, cutoff=cutoff, compare=compare)
         _nonfinite_warning(b, where, warnings)
         name = js["meshes"][mi].get("name", f"mesh{mi}")
         baked.append(
@@ -448,8 +468,8 @@ def bake_asset(
                 name,
                 mat.get("name"),
                 mat.get("alphaMode", "OPAQUE"),
-                cut,
-                cmp_,
+                cutoff,
+                compare,
                 tex_name,
                 b,
                 uv,
@@ -457,9 +477,23 @@ def bake_asset(
                 alpha.shape,
             )
         )
-    if progress:
-        progress(len(jobs), len(jobs), "done")
+    run.report(len(jobs), len(jobs), "done")
     return AssetBake(path, "gltf", doc, baked, warnings)
+
+
+def _texture_alpha(
+    doc: gltf.Document, source: int, cache: dict[tuple[int, int | None], images.Alpha], max_pixels: int
+) -> images.Alpha:
+    """The alpha of image ``source`` (read once per call)."""
+    key = (source, None)
+    if key not in cache:
+        on_disk = doc.image_file(source)
+        if on_disk is not None:
+            cache[key] = images.load_alpha(on_disk, max_pixels=max_pixels)
+        else:
+            data, suffix, name = doc.image(source)
+            cache[key] = images.load_alpha_bytes(data, suffix, name, max_pixels=max_pixels)
+    return cache[key]
 
 
 def _too_many(path: Any, max_triangles: int) -> LimitExceeded:

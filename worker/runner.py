@@ -11,6 +11,7 @@ free again within a fraction of a second instead of when the bake would have end
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as dt
 import errno
 import logging
@@ -31,7 +32,7 @@ from microbake.cancel import CancelToken
 from microbake.service.config import Settings
 from microbake.service.db import Artifact, Asset, Database, Job, utcnow
 from microbake.service.store import BlobStore, IntegrityError, copy_to
-from microbake.worker.pipeline import InputLimits, JobInputError, run_pipeline
+from microbake.worker.pipeline import InputLimits, JobInputError, Result, run_pipeline
 
 __all__ = ["TransientError", "run_job", "worker_name"]
 
@@ -70,8 +71,43 @@ def _problem(title: str, detail: str, status: int = 422, type_: str = "about:bla
 
 
 def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> str:
-    """Runs the job if it is this worker's to run; returns what happened (for logs)."""
+    """Runs the job if it is this worker's to run; returns what happened (for logs).
+
+    The phases: claim it, watch it (heartbeats, cancel, time limit) while its inputs are
+    fetched and baked, store its outputs, record the result; a failure on the way is
+    recorded (or re-queued, when transient) by :func:`_record_failure`."""
     me = worker_name()
+    claim = _claim(job_id, settings, db, me)
+    if isinstance(claim, str):
+        return claim
+    (settings.data_dir / "work").mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f"job-{job_id}-", dir=settings.data_dir / "work"))
+    watch = _Watch(job_id, settings, db, me)
+    try:
+        result = _bake(claim, settings, db, store, work, watch)
+        watch.progress(0.95, "storing outputs")
+        manifest = _store_outputs(result, store)
+        return _record_success(db, claim, me, result, manifest)
+    except Exception as e:
+        return _record_failure(e, db, claim, me, settings, watch, work)
+    finally:
+        watch.stop()
+        shutil.rmtree(work, ignore_errors=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Claimed:
+    """A job this worker now runs."""
+
+    job_id: str
+    kind: str
+    inputs: dict[str, Any]
+    params: dict[str, Any]
+    started: dt.datetime
+
+
+def _claim(job_id: str, settings: Settings, db: Database, me: str) -> _Claimed | str:
+    """Marks the job running on this worker, or says why it is not this worker's to run."""
     now = utcnow()
     try:
         with db.session() as s:
@@ -92,109 +128,139 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
             job.started_at = job.started_at or now
             started = _aware(job.started_at) or now
             job.heartbeat_at, job.progress, job.stage = now, 0.0, "fetching inputs"
-            kind, inputs, params = job.kind, dict(job.inputs), dict(job.params)
+            return _Claimed(job_id, job.kind, dict(job.inputs), dict(job.params), started)
     except OperationalError as e:
         raise TransientError(str(e)) from e
 
-    stop = threading.Event()
-    canceled, timed_out = threading.Event(), threading.Event()
-    token = CancelToken()  # what the native bake polls
-    state: dict[str, Any] = {"progress": 0.0, "stage": "fetching inputs"}
-    deadline = time.monotonic() + settings.job_soft_time_limit
-    check_every = min(settings.heartbeat_seconds, CANCEL_CHECK_SECONDS)
 
-    def beat_loop() -> None:
+class _Watch:
+    """A running job's heartbeat thread: keeps ``heartbeat_at`` fresh with the progress,
+    and cancels the bake's token when the job is canceled or passes the soft time limit."""
+
+    def __init__(self, job_id: str, settings: Settings, db: Database, me: str) -> None:
+        self.job_id, self.settings, self.db, self.me = job_id, settings, db, me
+        self.token = CancelToken()  # what the native bake polls
+        self.canceled, self.timed_out = threading.Event(), threading.Event()
+        self._stop = threading.Event()
+        self._state: dict[str, Any] = {"progress": 0.0, "stage": "fetching inputs"}
+        self._deadline = time.monotonic() + settings.job_soft_time_limit
+        self._thread = threading.Thread(target=self._loop, name=f"heartbeat-{job_id}", daemon=True)
+        self._thread.start()
+
+    def progress(self, p: float, stage: str) -> None:
+        """The pipeline's progress callback: recorded at the next beat; raises Canceled once
+        the token is."""
+        self._state["progress"], self._state["stage"] = max(0.0, min(1.0, p)), stage
+        if self.token.canceled:
+            raise errors.Canceled("canceled")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+    def _loop(self) -> None:
+        check_every = min(self.settings.heartbeat_seconds, CANCEL_CHECK_SECONDS)
         next_beat = 0.0
-        while not stop.wait(check_every):
-            if time.monotonic() > deadline and not timed_out.is_set():
-                timed_out.set()
-                token.cancel()
+        while not self._stop.wait(check_every):
+            if time.monotonic() > self._deadline and not self.timed_out.is_set():
+                self.timed_out.set()
+                self.token.cancel()
             try:
-                with db.session() as s:
-                    j = s.get(Job, job_id)
+                with self.db.session() as s:
+                    j = s.get(Job, self.job_id)
                     if j is None or j.status == "canceled":
-                        canceled.set()
-                        token.cancel()
+                        self.canceled.set()
+                        self.token.cancel()
                         continue
-                    if j.worker == me and j.status == "running" and time.monotonic() >= next_beat:
+                    if j.worker == self.me and j.status == "running" and time.monotonic() >= next_beat:
                         j.heartbeat_at = utcnow()
-                        j.progress, j.stage = state["progress"], state["stage"]
-                        next_beat = time.monotonic() + settings.heartbeat_seconds
+                        j.progress, j.stage = self._state["progress"], self._state["stage"]
+                        next_beat = time.monotonic() + self.settings.heartbeat_seconds
             except OperationalError as e:  # the next beat tries again
-                log.warning("job %s: heartbeat not recorded (%s)", job_id, e)
+                log.warning("job %s: heartbeat not recorded (%s)", self.job_id, e)
 
-    def progress(p: float, stage: str) -> None:
-        state["progress"], state["stage"] = max(0.0, min(1.0, p)), stage
-        if token.canceled:
-            raise errors.Canceled("canceled")
 
-    beater = threading.Thread(target=beat_loop, name=f"heartbeat-{job_id}", daemon=True)
-    beater.start()
-    (settings.data_dir / "work").mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f"job-{job_id}-", dir=settings.data_dir / "work"))
-    try:
-        files, names = _fetch(inputs, db, store, work)
-        params["_threads"] = settings.bake_threads
-        limits = InputLimits(
-            settings.max_unpacked_bytes, settings.max_zip_members, settings.max_image_pixels, settings.max_triangles
-        )
-        result = run_pipeline(kind, files, names, params, work, progress, limits, token)
-        if token.canceled:
-            raise errors.Canceled("canceled")
-        progress(0.95, "storing outputs")
-        manifest = []
-        for o in result.outputs:
-            sha = store.put_bytes(o.data)
-            manifest.append({"name": o.name, "sha256": sha, "size": len(o.data), "media_type": o.media_type})
-        with db.session() as s:
-            for o, m in zip(result.outputs, manifest, strict=True):
-                if s.get(Artifact, m["sha256"]) is None:
-                    s.add(
-                        Artifact(
-                            sha256=m["sha256"],
-                            size=m["size"],
-                            media_type=m["media_type"],
-                            name=o.name,
-                            job_id=job_id,
-                            stats=o.stats,
-                            validation=o.validation,
-                            valid=None if o.validation is None else bool(o.validation.get("valid")),
-                        )
+def _bake(claim: _Claimed, settings: Settings, db: Database, store: BlobStore, work: Path, watch: _Watch) -> Result:
+    """The inputs fetched into ``work``, then the pipeline (stopped by the watch's token)."""
+    files, names = _fetch(claim.inputs, db, store, work)
+    params = {**claim.params, "_threads": settings.bake_threads}
+    limits = InputLimits(
+        settings.max_unpacked_bytes, settings.max_zip_members, settings.max_image_pixels, settings.max_triangles
+    )
+    result = run_pipeline(claim.kind, files, names, params, work, watch.progress, limits, watch.token)
+    if watch.token.canceled:
+        raise errors.Canceled("canceled")
+    return result
+
+
+def _store_outputs(result: Result, store: BlobStore) -> list[dict[str, Any]]:
+    """Every output into the store: the manifest entries."""
+    manifest = []
+    for o in result.outputs:
+        sha = store.put_bytes(o.data)
+        manifest.append({"name": o.name, "sha256": sha, "size": len(o.data), "media_type": o.media_type})
+    return manifest
+
+
+def _record_success(db: Database, claim: _Claimed, me: str, result: Result, manifest: list[dict[str, Any]]) -> str:
+    """The artifacts and the job's success, if the job is still this worker's (compare-and-set)."""
+    with db.session() as s:
+        for o, m in zip(result.outputs, manifest, strict=True):
+            if s.get(Artifact, m["sha256"]) is None:
+                s.add(
+                    Artifact(
+                        sha256=m["sha256"],
+                        size=m["size"],
+                        media_type=m["media_type"],
+                        name=o.name,
+                        job_id=claim.job_id,
+                        stats=o.stats,
+                        validation=o.validation,
+                        valid=None if o.validation is None else bool(o.validation.get("valid")),
                     )
-            done = s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status == "running", Job.worker == me)
-                .values(
-                    status="succeeded",
-                    progress=1.0,
-                    stage="done",
-                    finished_at=(finished := utcnow()),
-                    duration_seconds=max(0.0, (finished - started).total_seconds()),
-                    manifest=manifest,
-                    stats=result.stats,
-                    validation=result.validation,
-                    error=None,
-                    bake_seconds=result.bake_seconds,
-                    micro_triangles=result.micro_triangles,
                 )
+        done = s.execute(
+            update(Job)
+            .where(Job.id == claim.job_id, Job.status == "running", Job.worker == me)
+            .values(
+                status="succeeded",
+                progress=1.0,
+                stage="done",
+                finished_at=(finished := utcnow()),
+                duration_seconds=max(0.0, (finished - claim.started).total_seconds()),
+                manifest=manifest,
+                stats=result.stats,
+                validation=result.validation,
+                error=None,
+                bake_seconds=result.bake_seconds,
+                micro_triangles=result.micro_triangles,
             )
-            if done.rowcount != 1:  # type: ignore[attr-defined]
-                s.rollback()
-                return "lost the job to another worker or a cancel"
-        return "succeeded"
-    except errors.Canceled:
-        if timed_out.is_set() and not canceled.is_set():
-            detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
-            _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))
+        )
+        if done.rowcount != 1:  # type: ignore[attr-defined]
+            s.rollback()
+            return "lost the job to another worker or a cancel"
+    return "succeeded"
+
+
+def _record_failure(
+    e: Exception, db: Database, claim: _Claimed, me: str, settings: Settings, watch: _Watch, work: Path
+) -> str:
+    """What a failure makes of the job: failed with a problem, or back to queued (then it
+    raises TransientError for the task's retry)."""
+    job_id = claim.job_id
+    time_limit = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
+    if isinstance(e, errors.Canceled):
+        if watch.timed_out.is_set() and not watch.canceled.is_set():
+            _finish(db, job_id, me, "failed", _problem("Time limit exceeded", time_limit, 504))
             return "timed out"
         return "canceled"
-    except MissingBlob as e:
+    if isinstance(e, MissingBlob):
         _finish(db, job_id, me, "failed", _problem("An input's bytes are missing from the store", str(e)))
         return "failed"
-    except JobInputError as e:
+    if isinstance(e, JobInputError):
         _finish(db, job_id, me, "failed", _problem("The job's input cannot be baked", str(e)))
         return "failed"
-    except OSError as e:
+    if isinstance(e, OSError):
         if isinstance(e, ConnectionError | TimeoutError) or e.errno in TRANSIENT_ERRNOS:
             _requeue(db, job_id, me, e)
             raise TransientError(str(e)) from e
@@ -204,27 +270,18 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
             return "failed (disk full)"
         _finish(db, job_id, me, "failed", _problem("The job's input cannot be baked", _os_error(e, work)))
         return "failed"
-    except OperationalError as e:  # the database: transient, back to queued for the retry
+    if isinstance(e, OperationalError) or _store_unreachable(e):  # transient: back to queued for the retry
         _requeue(db, job_id, me, e)
         raise TransientError(str(e)) from e
-    except Exception as e:  # a bug: fail the job with what happened, keep the worker alive
-        if _store_unreachable(e):
-            _requeue(db, job_id, me, e)
-            raise TransientError(str(e)) from e
-        if type(e).__name__ in ("SoftTimeLimitExceeded", "TimeLimitExceeded"):
-            detail = f"the bake exceeded the time limit of {settings.job_soft_time_limit} s"
-            _finish(db, job_id, me, "failed", _problem("Time limit exceeded", detail, 504))
-            return "timed out"
-        # the message may hold server paths (issue 11, item 4): the log gets it, the problem
-        # only the exception's type
-        log.exception("job %s: internal error while baking", job_id)
-        detail = f"an unexpected {type(e).__name__} in the worker (its log has the details, job {job_id})"
-        _finish(db, job_id, me, "failed", _problem("Internal error while baking", detail, 500))
-        return "failed (internal)"
-    finally:
-        stop.set()
-        beater.join(timeout=5)
-        shutil.rmtree(work, ignore_errors=True)
+    if type(e).__name__ in ("SoftTimeLimitExceeded", "TimeLimitExceeded"):
+        _finish(db, job_id, me, "failed", _problem("Time limit exceeded", time_limit, 504))
+        return "timed out"
+    # a bug: fail the job with what happened, keep the worker alive. The message may hold
+    # server paths (issue 11, item 4): the log gets it, the problem only the exception's type
+    log.error("job %s: internal error while baking", job_id, exc_info=e)
+    detail = f"an unexpected {type(e).__name__} in the worker (its log has the details, job {job_id})"
+    _finish(db, job_id, me, "failed", _problem("Internal error while baking", detail, 500))
+    return "failed (internal)"
 
 
 def _os_error(e: OSError, work: Path) -> str:

@@ -171,28 +171,7 @@ class MeshCompressor {
   }
 
  private:
-  const MeshInput& in_;
-  const CompressOptions& opt_;
-  const MeshOutput& out_;
-  uint32_t t_;
-  std::vector<uint64_t> start_;    // per triangle: first value in work_ / decoded_
-  BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
-  BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
-  BigArray<uint16_t> decoded_;
-  std::vector<Neighbour> adj_;  // neighbours of t at adj_start_[t] .. adj_start_[t + 1]
-  std::vector<uint32_t> adj_start_;
-  std::vector<uint8_t> coded_, format_;
   static constexpr size_t kEdgeStride = 33;  // edge vertices at level 5
-  BigArray<uint16_t> edge_dec_;              // per triangle edge: its decoded vertices, first corner first
-  std::vector<uint8_t> passing_;             // per triangle: passed the current pass's encode
-  std::vector<uint8_t> disagree_;            // per adjacency entry: the shared edge decodes differently
-  // Encoded bytes: each pass has a buffer of its pending triangles x the format's size (so
-  // memory is touched only for what gets encoded); slot_[t] is t's latest attempt.
-  std::vector<std::unique_ptr<BigArray<uint8_t>>> pass_buffers_;
-  std::vector<std::unique_ptr<uint8_t[]>> resort_buffers_;
-  std::vector<uint8_t*> slot_;
-  uint16_t* dec_ = nullptr;  // decoded values: out_.decoded (direct_) or decoded_
-  bool direct_ = false;
 
   uint32_t level(uint32_t t) const { return in_.levels[t]; }
 
@@ -364,16 +343,6 @@ class MeshCompressor {
     const Neighbour* end() const { return last; }
   };
   NeighbourRange neighbours(uint32_t t) const { return {adj_.data() + adj_start_[t], adj_.data() + adj_start_[t + 1]}; }
-  std::vector<uint8_t> boundary_;  // per triangle edge: no other triangle has it
-  const uint32_t* ids_ = nullptr;  // per corner: its dense vertex id
-  std::vector<uint32_t> ranks_;    // the dense ids, when the input's are not
-  uint32_t vertex_ids_ = 0;
-  std::vector<uint32_t> inc_start_, inc_;  // per vertex: the triangles using it
-  std::vector<uint64_t> corner_source_;    // per vertex: its first corner in work_
-  bool manifold_ = true;                   // no edge with more than two triangles
-  bool level_jumps_ = false;               // neighbours more than one level apart
-  Formats order_{};                        // of the level being coded
-  double mse_limit_ = 0;                   // the PSNR gate as a weighted-MSE bound
 
   // Copies edge values of t (from `src`) into neighbour nb's work values; marks them constrained.
   // Same level: every edge vertex; nb one level finer: its even edge vertices.
@@ -696,6 +665,42 @@ class MeshCompressor {
     r.status = MeshStatus::Ok;
     return r;
   }
+
+  // ---- the members, all here ----
+  // The call: its input, options and caller-owned outputs.
+  const MeshInput& in_;
+  const CompressOptions& opt_;
+  const MeshOutput& out_;
+  uint32_t t_;
+  // Values and decoding state (the work arrays, per triangle from start_).
+  std::vector<uint64_t> start_;    // per triangle: first value in work_ / decoded_
+  BigArray<uint16_t> work_;        // what gets encoded: input with neighbours' decoded edges
+  BigArray<uint8_t> constrained_;  // per value: must decode exactly to work_
+  BigArray<uint16_t> decoded_;
+  std::vector<uint8_t> coded_, format_;
+  BigArray<uint16_t> edge_dec_;    // per triangle edge: its decoded vertices, first corner first
+  std::vector<uint8_t> passing_;   // per triangle: passed the current pass's encode
+  std::vector<uint8_t> disagree_;  // per adjacency entry: the shared edge decodes differently
+  // Encoded bytes: each pass has a buffer of its pending triangles x the format's size (so
+  // memory is touched only for what gets encoded); slot_[t] is t's latest attempt.
+  std::vector<std::unique_ptr<BigArray<uint8_t>>> pass_buffers_;
+  std::vector<std::unique_ptr<uint8_t[]>> resort_buffers_;
+  std::vector<uint8_t*> slot_;
+  uint16_t* dec_ = nullptr;  // decoded values: out_.decoded (direct_) or decoded_
+  bool direct_ = false;
+  Formats order_{};       // of the level being coded
+  double mse_limit_ = 0;  // the PSNR gate as a weighted-MSE bound
+  // The mesh's topology: dense vertex ids, vertex incidence, neighbours, boundary edges.
+  std::vector<Neighbour> adj_;  // neighbours of t at adj_start_[t] .. adj_start_[t + 1]
+  std::vector<uint32_t> adj_start_;
+  std::vector<uint8_t> boundary_;  // per triangle edge: no other triangle has it
+  const uint32_t* ids_ = nullptr;  // per corner: its dense vertex id
+  std::vector<uint32_t> ranks_;    // the dense ids, when the input's are not
+  uint32_t vertex_ids_ = 0;
+  std::vector<uint32_t> inc_start_, inc_;  // per vertex: the triangles using it
+  std::vector<uint64_t> corner_source_;    // per vertex: its first corner in work_
+  bool manifold_ = true;                   // no edge with more than two triangles
+  bool level_jumps_ = false;               // neighbours more than one level apart
 
   // Declared last, so destroyed first: the helper threads are gone before the buffers above
   // are unmapped (an unmap while a helper spins on another vCPU costs it a TLB shootdown).

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from microbake import omm
+from microbake import dispc1, omm
 
 __all__ = [
     "Asset",
@@ -117,14 +117,21 @@ class OmmParams(_Strict):
 
 
 class DmmParams(_Strict):
-    """The DispC1 compressor's options (see `microbake dmm compress`)."""
+    """The DispC1 compressor's options: the params of a dmm-compress job and the options of
+    `microbake dmm compress` (see microbake.dmm.compress_bary)."""
 
-    psnr: float | None = Field(None, gt=0)
-    max_error: int | None = Field(None, ge=0)
-    formats: str = "lvl5,lvl4,lvl3"
-    lossless_boundary: bool = False
-    strategy: Literal["optimized", "reference"] = "optimized"
-    mips: bool = False  # packed level-2 mips for triangles of level 4 and 5
+    psnr: float | None = Field(None, gt=0, description="Minimum PSNR per block in dB (default 50).")
+    max_error: int | None = Field(None, ge=0, description="Maximum |error| per value instead of a PSNR.")
+    formats: str = Field("lvl5,lvl4,lvl3", description="Allowed formats, most compact tried first.")
+    lossless_boundary: bool = Field(False, description="Mesh-boundary edges decode exactly (every vertex).")
+    strategy: Literal["optimized", "reference"] = Field("optimized", description="Block encoder.")
+    mips: bool = Field(False, description="Add packed uncompressed mips (level 2, for triangles of level 4 and 5).")
+
+    @field_validator("formats")
+    @classmethod
+    def _known_formats(cls, value: str) -> str:
+        dispc1.parse_formats(value)  # DispC1Error (a ValueError): unknown or no format
+        return value
 
 
 class ValidateParams(_Strict):

@@ -5,51 +5,37 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import typer
 
-from microbake import dispc1, dmm
-from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, read_input, write_output
+from microbake import dmm
+from microbake.api.cli._common import EXIT_INVALID, EXIT_UNREADABLE, fail, model_options, read_input, write_output
+from microbake.api.models import DmmParams
 from microbake.errors import InputError
 
 dmm_app = typer.Typer(help="Compress and decompress displacement micromaps (DispC1).", no_args_is_help=True)
 
 
 @dmm_app.command("compress")
+@model_options(DmmParams)
 def compress_cmd(
     input: Annotated[Path, typer.Argument(help="Uncompressed displacement .bary.", show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="The DispC1 .bary to write.", show_default=False)],
-    psnr: Annotated[float | None, typer.Option("--psnr", help="Minimum PSNR per block in dB [default: 50].")] = None,
-    max_error: Annotated[
-        int | None, typer.Option("--max-error", help="Maximum |error| per value instead of a PSNR.", min=0)
-    ] = None,
-    formats: Annotated[str, typer.Option("--formats", help="Allowed formats, most compact tried first.")] = (
-        "lvl5,lvl4,lvl3"
-    ),
-    lossless_boundary: Annotated[
-        bool, typer.Option("--lossless-boundary", help="Mesh-boundary edges decode exactly (every vertex).")
-    ] = False,
     mesh: Annotated[
         Path | None,
         typer.Option("--mesh", help="OBJ, glTF or GLB with the triangles (vertex ids), if the .bary has none."),
     ] = None,
     threads: Annotated[int, typer.Option("--threads", help="Worker threads (output never depends on it).", min=1)] = 1,
-    strategy: Annotated[str, typer.Option("--strategy", help="Block encoder: optimized or reference.")] = "optimized",
-    mips: Annotated[
-        bool, typer.Option("--mips", help="Add packed uncompressed mips (level 2, for triangles of level 4 and 5).")
-    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
+    *,
+    params: DmmParams,
 ) -> None:
-    """Compress to DispC1, watertight; the output passes `microbake bary validate --strict`."""
-    if psnr is not None and max_error is not None:
+    """Compress to DispC1, watertight; the output passes `microbake bary validate --strict`.
+
+    The options are those of a dmm-compress job's params (microbake.api.models.DmmParams)."""
+    if params.psnr is not None and params.max_error is not None:
         fail("--psnr and --max-error exclude each other", code=2)
-    if strategy not in ("optimized", "reference"):
-        fail(f"--strategy must be optimized or reference, not {strategy!r}", code=2)
-    try:
-        dispc1.parse_formats(formats)
-    except dispc1.DispC1Error as e:
-        fail(str(e), code=2)
     data = read_input(input)
     topo = None
     if mesh is not None:
@@ -59,18 +45,17 @@ def compress_cmd(
             fail(f"cannot read {mesh}: {e.strerror or e}", code=EXIT_UNREADABLE)
         except InputError as e:
             fail(f"{mesh}: not a usable mesh ({e})", code=EXIT_INVALID)
-    mode: Literal["reference", "optimized"] = "reference" if strategy == "reference" else "optimized"
     try:
         out, stats = dmm.compress_bary(
             data,
             mesh=topo,
-            min_psnr=50.0 if psnr is None else psnr,
-            max_error=max_error,
-            formats=formats,
-            lossless_boundary=lossless_boundary,
+            min_psnr=50.0 if params.psnr is None else params.psnr,
+            max_error=params.max_error,
+            formats=params.formats,
+            lossless_boundary=params.lossless_boundary,
             threads=threads,
-            strategy=mode,
-            mips=mips,
+            strategy=params.strategy,
+            mips=params.mips,
         )
     except (dmm.DmmError, ValueError) as e:
         fail(f"{input}: {e}", code=EXIT_INVALID)

@@ -173,3 +173,15 @@ def test_unknown_and_bad_options_are_named() -> None:
 def test_address_is_normalised_in_params() -> None:
     assert normalise_params("omm", {"address": "clamp,clamp"})["address"] == "clamp"
     assert normalise_params("omm", {"address": "clamp,wrap"})["address"] == "clamp,wrap"
+
+
+def test_dmm_cli_options_are_the_model_fields() -> None:
+    from pydantic import ValidationError
+
+    from microbake.api.cli._dmm import compress_cmd
+    from microbake.api.models import DmmParams
+
+    names = set(inspect.signature(compress_cmd).parameters)
+    assert names - set(DmmParams.model_fields) == {"input", "output", "mesh", "threads", "as_json"}
+    with pytest.raises(ValidationError, match="lvl9"):
+        normalise_params("dmm-compress", {"formats": "lvl5,lvl9"})

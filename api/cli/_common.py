@@ -7,7 +7,7 @@ from typing import NoReturn
 
 import typer
 
-from microbake.gltf import atomic_write
+from microbake.files import atomic_write
 
 EXIT_OK, EXIT_INVALID, EXIT_UNREADABLE = 0, 1, 2
 
@@ -41,7 +41,7 @@ def read_input(path: Path) -> bytes:
 
 def write_output(path: Path, data: bytes) -> None:
     """Atomic: a temporary file beside the target, fsynced, then renamed over it; the mode a
-    plain ``open()`` would give (``gltf.atomic_write``)."""
+    plain ``open()`` would give (``microbake.files.atomic_write``)."""
     if not path.parent.is_dir():
         fail(f"cannot write {path}: no such directory", code=EXIT_UNREADABLE)
     try:

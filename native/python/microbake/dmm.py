@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from microbake import bary, dispc1, grid
+from microbake import bary, dispc1, grid, obj
 from microbake.cancel import CancelToken
 from microbake.errors import InputError
 
@@ -74,27 +74,11 @@ class _Triangles:
 
 def read_obj_triangles(path: str) -> npt.NDArray[np.uint32]:
     """The triangles of an OBJ file's ``f`` lines as ``(T, 3)`` 0-based vertex ids (faces
-    with more corners are fanned)."""
-    tris: list[tuple[int, int, int]] = []
-    count = 0
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for lineno, line in enumerate(f, 1):
-            if line.startswith("v "):
-                count += 1
-            elif line.startswith("f "):
-                ids = []
-                for tok in line.split()[1:]:
-                    try:
-                        i = int(tok.split("/")[0])
-                    except ValueError:
-                        raise DmmError(f"{path}:{lineno}: {tok!r} is not a vertex index") from None
-                    ids.append(i - 1 if i > 0 else count + i)
-                    if not 0 <= ids[-1] < 2**32:  # (positive ids may come before, or without, v lines)
-                        raise DmmError(f"{path}:{lineno}: face index {i} names no vertex")
-                tris += [(ids[0], ids[k], ids[k + 1]) for k in range(1, len(ids) - 1)]
-    if not tris:
-        raise DmmError(f"{path}: no faces")
-    return np.array(tris, dtype=np.uint32)
+    with more corners are fanned), from :func:`microbake.obj.read_obj`."""
+    try:
+        return obj.read_obj(path).positions
+    except obj.ObjError as e:
+        raise DmmError(str(e)) from None
 
 
 def read_mesh_triangles(path: str) -> npt.NDArray[np.uint32]:

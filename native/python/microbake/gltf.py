@@ -14,13 +14,11 @@ its sender.
 from __future__ import annotations
 
 import base64
-import contextlib
 import copy
 import dataclasses
 import json
 import math
 import os
-import secrets
 import shutil
 import stat
 import struct
@@ -32,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from microbake.errors import InputError, LimitExceeded
+from microbake.files import atomic_write  # re-exported: gltf.atomic_write is public
 
 __all__ = [
     "COMPONENT_DTYPES",
@@ -351,39 +350,6 @@ class Document:
         if bin_:
             out += struct.pack("<II", len(bin_), _BIN_CHUNK) + bytes(bin_)
         return out
-
-
-def atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
-    """Writes a temporary file beside ``path``, fsyncs it and renames it over ``path``.
-
-    The file gets the mode a plain ``open(path, "wb")`` gives a new file (0o666 less the
-    umask, default ACLs applied): the temporary file is created exclusively with mode 0o666,
-    which the kernel masks just as for ``open()``, and the rename keeps it. (``mkstemp``
-    creates 0o600, which had survived the rename; reading the umask would need
-    ``os.umask`` twice, which is not thread-safe.)
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
-    for _ in range(100):
-        tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
-        try:
-            fd = os.open(tmp, flags, 0o666)
-            break
-        except FileExistsError:
-            continue
-    else:
-        raise FileExistsError(f"cannot create a temporary file beside {path}")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def load_bytes(data: bytes, *, name: str = "glTF", base: Path | None = None, max_bytes: int = MAX_BYTES) -> Document:

@@ -28,7 +28,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from microbake import _native, gltf, images, omm
+from microbake import _native, gltf, images, obj, omm
 from microbake.errors import LimitExceeded
 
 __all__ = [
@@ -186,46 +186,18 @@ class AssetBake:
 def read_obj(
     path: str | os.PathLike[str], *, max_triangles: int = MAX_TRIANGLES
 ) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]:
-    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's).
-    More than ``max_triangles`` triangles: :class:`~microbake.errors.LimitExceeded`."""
-    vts: list[tuple[float, float]] = []
-    tris: list[tuple[int, int, int]] = []
-    missing = False
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for lineno, line in enumerate(f, 1):
-            parts = line.split()
-            if not parts:
-                continue
-            if parts[0] == "vt":
-                try:
-                    vts.append((float(parts[1]), float(parts[2]) if len(parts) > 2 else 0.0))
-                except (IndexError, ValueError):
-                    raise omm.OmmError(f"{path}:{lineno}: a vt line needs numbers") from None
-            elif parts[0] == "f":
-                corner = []
-                for c in parts[1:]:
-                    fields = c.split("/")
-                    if len(fields) < 2 or not fields[1]:
-                        missing = True
-                        corner.append(0)
-                        continue
-                    try:
-                        k = int(fields[1])
-                    except ValueError:
-                        raise omm.OmmError(f"{path}:{lineno}: {c!r} is not a v/vt index") from None
-                    corner.append(k - 1 if k > 0 else len(vts) + k)
-                for i in range(1, len(corner) - 1):  # fan
-                    tris.append((corner[0], corner[i], corner[i + 1]))
-                if len(tris) > max_triangles:
-                    raise _too_many(path, max_triangles)
-    if missing or not vts:
+    """(triangles over texture-coordinate ids, texture coordinates with v flipped to glTF's),
+    from :func:`microbake.obj.read_obj`. More than ``max_triangles`` triangles:
+    :class:`~microbake.errors.LimitExceeded`."""
+    try:
+        mesh = obj.read_obj(path, max_triangles=max_triangles)
+    except obj.ObjError as e:
+        raise omm.OmmError(str(e)) from None
+    if mesh.texcoords is None or not len(mesh.uvs):
         raise omm.OmmError(f"{path}: the mesh has no texture coordinates (faces need v/vt indices)")
-    uv = np.array(vts, np.float32)
+    uv = mesh.uvs.copy()
     uv[:, 1] = 1.0 - uv[:, 1]
-    idx = np.array(tris, np.int64).reshape(-1, 3)
-    if idx.size and (idx.min() < 0 or idx.max() >= len(uv)):
-        raise omm.OmmError(f"{path}: a face refers to a texture coordinate that does not exist")
-    return idx.astype(np.uint32), uv
+    return mesh.texcoords, uv
 
 
 def _texture_transform(uv: npt.NDArray[np.float32], tt: dict[str, Any]) -> npt.NDArray[np.float32]:

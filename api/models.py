@@ -12,6 +12,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from microbake.api.contract import SHA256_PATTERN
+
 __all__ = [
     "Asset",
     "DmmParams",
@@ -27,7 +29,7 @@ __all__ = [
     "normalise_params",
 ]
 
-Sha256 = Annotated[str, Field(pattern=r"^[0-9a-f]{64}$", examples=["9f2c" + "0" * 60])]
+Sha256 = Annotated[str, Field(pattern=SHA256_PATTERN, examples=["9f2c" + "0" * 60])]
 JobKind = Literal["omm", "dmm-compress", "validate"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "canceled"]
 

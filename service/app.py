@@ -1,7 +1,8 @@
 """The FastAPI application: ``create_app(settings)``.
 
-The API records jobs and enqueues ``microbake.run_job`` on the configured broker; it never
-bakes. A background thread runs the reaper (re-queues jobs whose worker went silent).
+The API records jobs and enqueues ``microbake.run_job`` by name on the configured broker; it
+never bakes and never imports the worker (nor, through it, the native code). A background
+thread runs the reaper (re-queues jobs whose worker went silent).
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import logging
 import threading
 import time
 from collections.abc import AsyncIterator
-from typing import Any
 
 from fastapi import FastAPI
 
@@ -19,9 +19,12 @@ from microbake import __version__
 from microbake.service.body_limit import JobBodyLimit
 from microbake.service.config import Settings
 from microbake.service.db import Database
+from microbake.service.deps import Services
 from microbake.service.guard import HostOriginGuard, host_check
 from microbake.service.metrics import ServiceMetrics
 from microbake.service.problems import install_handlers
+from microbake.service.queue import QUEUE, TASK_NAME, make_celery
+from microbake.service.reaper import reap
 from microbake.service.routes import artifacts, assets, health, jobs
 from microbake.service.store import make_store
 
@@ -43,9 +46,6 @@ def create_app(
     bind: tuple[str, int] | None = None,
 ) -> FastAPI:
     """``bind``: the address served (host, port), for the default ``allowed_hosts``."""
-    from microbake.worker.celery_app import TASK_NAME, make_celery
-    from microbake.worker.runner import reap
-
     db = Database(settings.database_url)
     db.migrate()
     store = make_store(settings)
@@ -58,7 +58,7 @@ def create_app(
         """Messages waiting in the broker's queue (an undeclared Redis queue is empty)."""
         with celery.connection_for_write() as conn:
             try:
-                return int(conn.default_channel.queue_declare(queue="microbake", passive=True).message_count)
+                return int(conn.default_channel.queue_declare(queue=QUEUE, passive=True).message_count)
             except Exception:
                 if settings.embedded_broker:
                     raise
@@ -116,10 +116,16 @@ def create_app(
         lifespan=lifespan,
         servers=[{"url": "/"}],
     )
-    state: Any = app.state
-    state.settings, state.db, state.store, state.celery = settings, db, store, celery
-    state.enqueue, state.broker_ping, state.open_access = enqueue, broker_ping, open_access
-    state.queue_depth, state.metrics = queue_depth, metrics
+    app.state.services = Services(
+        settings=settings,
+        db=db,
+        store=store,
+        metrics=metrics,
+        enqueue=enqueue,
+        broker_ping=broker_ping,
+        queue_depth=queue_depth,
+        open_access=open_access,
+    )
     install_handlers(app)
     app.add_middleware(JobBodyLimit, max_bytes=settings.max_job_body_bytes)
     _install_disk_full_handlers(app)

@@ -6,6 +6,7 @@ import hmac
 
 from fastapi import Request
 
+from microbake.service.deps import ServicesDep
 from microbake.service.problems import ApiError
 
 __all__ = ["require"]
@@ -14,9 +15,8 @@ __all__ = ["require"]
 def require(scope: str):  # type: ignore[no-untyped-def]
     """A dependency: the request must carry a token with ``scope`` (write includes read)."""
 
-    def check(request: Request) -> None:
-        settings = request.app.state.settings
-        if request.app.state.open_access:
+    def check(request: Request, services: ServicesDep) -> None:
+        if services.open_access:
             return
         header = request.headers.get("authorization", "")
         kind, _, token = header.partition(" ")
@@ -27,7 +27,7 @@ def require(scope: str):  # type: ignore[no-untyped-def]
                 "send Authorization: Bearer <token> (tokens are configured with MICROBAKE_TOKENS)",
                 headers=challenge,
             )
-        for t in settings.tokens:
+        for t in services.settings.tokens:
             if hmac.compare_digest(t.token, token):
                 if scope == "write" and t.scope != "write":
                     raise ApiError(403, "this token has read scope; the request needs a write token")

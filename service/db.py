@@ -15,11 +15,16 @@ from sqlalchemy import JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, I
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
-__all__ = ["Artifact", "Asset", "Base", "Database", "Job", "RetiredCounter", "utcnow"]
+__all__ = ["Artifact", "Asset", "Base", "Database", "Job", "RetiredCounter", "aware", "utcnow"]
 
 
 def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
+
+
+def aware(t: dt.datetime | None) -> dt.datetime | None:
+    """A time read back from the database, in UTC (SQLite returns naive datetimes)."""
+    return t.replace(tzinfo=dt.UTC) if t is not None and t.tzinfo is None else t
 
 
 class Base(DeclarativeBase):

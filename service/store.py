@@ -12,11 +12,13 @@ import contextlib
 import errno
 import hashlib
 import os
-import tempfile
 import time
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import IO, Any, Protocol
+
+from microbake.api.contract import is_sha256
+from microbake.files import AtomicFile, atomic_write, move_into_place
 
 __all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store"]
 
@@ -64,14 +66,11 @@ class Spool:
     ``(path, sha256, size)``; ``abort()`` removes the file."""
 
     def __init__(self, folder: Path, limit: int) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix="upload-", dir=folder)
-        self.path, self.limit, self.size = Path(name), limit, 0
-        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
+        self._file = AtomicFile(folder, "upload")
+        self.path, self.limit, self.size = self._file.path, limit, 0
         self._hash = hashlib.sha256()
 
     def write(self, data: bytes | memoryview) -> None:
-        assert self._file is not None
         self.size += len(data)
         if self.size > self.limit:
             raise TooLarge(self.limit)
@@ -79,19 +78,10 @@ class Spool:
         self._file.write(data)
 
     def finish(self) -> tuple[Path, str, int]:
-        assert self._file is not None
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        self._file = None
-        return self.path, self._hash.hexdigest(), self.size
+        return self._file.close(), self._hash.hexdigest(), self.size
 
     def abort(self) -> None:
-        if self._file is not None:
-            with contextlib.suppress(OSError):  # a full disk fails the flush of what is buffered
-                self._file.close()
-            self._file = None
-        self.path.unlink(missing_ok=True)
+        self._file.abort()
 
 
 async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple[Path, str, int]:
@@ -110,7 +100,7 @@ async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple
 
 
 def _check(sha256: str) -> None:
-    if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
+    if not is_sha256(sha256):
         raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
 
 
@@ -135,20 +125,14 @@ class FileStore:
             _touch(dst)
             return
         dst.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(path, dst)
-        _fsync_dir(dst.parent)
+        move_into_place(path, dst)
 
     def put_bytes(self, data: bytes) -> str:
         sha = hashlib.sha256(data).hexdigest()
         if self.exists(sha):
             _touch(self.path(sha))
             return sha
-        fd, name = tempfile.mkstemp(prefix="blob-", dir=self.tmp)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        self.put_file(Path(name), sha)
+        atomic_write(self.path(sha), data, tmp_dir=self.tmp)  # no temporary file in a blob folder
         return sha
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
@@ -192,17 +176,6 @@ def _touch(path: Path) -> None:
     """Stored again: the blob is as young as its newest use (garbage collection's age check)."""
     with contextlib.suppress(FileNotFoundError):  # collected in between: the record check sees it
         os.utime(path)
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class S3Store:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from microbake import bary, cancel, dispc1, dmm, errors, gltf, grid, images, omm, omm_assets
+from microbake import bary, cancel, dispc1, dmm, errors, files, gltf, grid, images, obj, omm, omm_assets
 
 BARY = {
     "GROUP_DTYPE",
@@ -112,7 +112,9 @@ def test_asset_modules_public_api() -> None:
         "EXTENSION", "MAX_TRIANGLES", "AssetBake", "BakedPrimitive", "bake_asset", "read_obj", "render_preview",
         "write_raw",
     }  # fmt: skip
-    for m in (gltf, images, omm_assets):
+    assert set(files.__all__) == {"AtomicFile", "atomic_write", "fsync_dir", "move_into_place"}
+    assert set(obj.__all__) == {"ObjError", "ObjMesh", "read_obj"}
+    for m in (gltf, images, omm_assets, files, obj):
         assert all(hasattr(m, n) for n in m.__all__)
 
 
@@ -125,7 +127,7 @@ def test_namespaced_import_names() -> None:
     assert microbake.api.cli.app.info.name == "microbake"
     import importlib
 
-    assert microbake.service.__all__ == ["app", "config", "db", "gc", "store"]
+    assert microbake.service.__all__ == ["app", "config", "db", "deps", "gc", "queue", "reaper", "store"]
     assert microbake.worker.__all__ == ["celery_app", "pipeline", "runner"]
     for pkg in ("service", "worker"):
         for name in getattr(microbake, pkg).__all__:

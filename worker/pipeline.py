@@ -20,38 +20,13 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from microbake import __version__, bary, dmm, images, omm, omm_assets
+from microbake import bary, dmm, images, omm, omm_assets
 from microbake.cancel import CancelToken
 from microbake.errors import InputError, LimitExceeded
 
-__all__ = ["BAKER_VERSION", "InputLimits", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
-
-# Part of every cache key: a new baker or codec version never reuses old results.
-BAKER_VERSION = f"microbake-{__version__}-omm2-dispc1"  # omm2: exact ties, no empty .bary
+__all__ = ["InputLimits", "JobInputError", "Output", "Result", "run_pipeline"]
 
 Progress = Callable[[float, str], None]
-
-_MEDIA = {
-    ".glb": "model/gltf-binary",
-    ".gltf": "model/gltf+json",
-    ".bin": "application/octet-stream",
-    ".obj": "model/obj",
-    ".bary": "model/vnd.bary",
-    ".png": "image/png",
-    ".jpg": "image/jpeg",
-    ".jpeg": "image/jpeg",
-    ".tga": "image/x-tga",
-    ".tif": "image/tiff",
-    ".tiff": "image/tiff",
-    ".exr": "image/x-exr",
-    ".dds": "image/vnd-ms.dds",
-    ".zip": "application/zip",
-    ".json": "application/json",
-}
-
-
-def media_type_for(filename: str) -> str:
-    return _MEDIA.get(PurePosixPath(filename).suffix.lower(), "application/octet-stream")
 
 
 class JobInputError(InputError):

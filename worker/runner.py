@@ -318,39 +318,3 @@ def _fetch(
             ) from None
         files[role] = dst
     return files, names
-
-
-def reap(settings: Settings, db: Database, enqueue: Any, queue_depth: Any = None) -> list[str]:
-    """Re-queues running jobs whose heartbeat went stale (their worker died) and fails those
-    that ran out of attempts; when the broker's queue is empty, re-sends queued jobs that
-    have waited longer than ``stale_after`` (their message was lost). ``heartbeat_at`` of a
-    queued job is when it was last sent. Returns the ids it sent again."""
-    cutoff = utcnow() - dt.timedelta(seconds=settings.stale_after)
-    requeued = []
-    depth = None
-    if queue_depth is not None:
-        try:
-            depth = int(queue_depth())
-        except Exception as e:  # the broker is down: nothing is re-sent until it answers
-            log.warning("reaper: the broker's queue depth is unknown (%s: %s)", type(e).__name__, e)
-    with db.session() as s:
-        if depth == 0:
-            for job in s.query(Job).filter(Job.status == "queued").all():
-                sent = _aware(job.heartbeat_at) or _aware(job.created_at)
-                if sent is not None and sent < cutoff:
-                    job.heartbeat_at, job.stage = utcnow(), "sent again (the broker had lost its message)"
-                    requeued.append(job.id)
-        for job in s.query(Job).filter(Job.status == "running").all():
-            beat = _aware(job.heartbeat_at)
-            if beat is None or beat >= cutoff:
-                continue
-            if job.attempts >= settings.max_attempts:
-                job.status, job.finished_at, job.stage = "failed", utcnow(), "failed"
-                job.error = _problem("Worker lost", f"the job's worker stopped {job.attempts} times; giving up", 500)
-                continue
-            job.status, job.worker, job.stage = "queued", None, f"re-queued after worker {job.worker} went silent"
-            job.heartbeat_at = utcnow()
-            requeued.append(job.id)
-    for job_id in requeued:
-        enqueue(job_id)
-    return requeued

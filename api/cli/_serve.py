@@ -137,6 +137,7 @@ def serve_cmd(
 
     from microbake.service.app import create_app
     from microbake.service.config import load_settings
+    from microbake.service.deps import services_of
 
     try:
         settings = load_settings({"data_dir": str(data_dir) if data_dir else None})
@@ -162,7 +163,7 @@ def serve_cmd(
     if settings.embedded_broker and not no_worker:
         env = dict(os.environ, MICROBAKE_DATA_DIR=str(settings.data_dir))
         sup = Supervisor([sys.executable, "-m", "microbake.api.cli", "worker"], env)
-        app.state.worker_status = sup.status  # /readyz reports the process
+        services_of(app).worker_status = sup.status  # /readyz reports the process
         sup.start()
     url = f"http://{host if ':' not in host else f'[{host}]'}:{port}"
     typer.echo(f"Microbake {'(embedded worker) ' if sup else ''}serving on {url}  (data: {settings.data_dir})")

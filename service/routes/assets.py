@@ -10,14 +10,15 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
+from microbake.api.contract import media_type_for
 from microbake.api.models import Asset
 from microbake.service.auth import require
 from microbake.service.db import Asset as AssetRow
-from microbake.service.db import utcnow
+from microbake.service.db import Database, utcnow
+from microbake.service.deps import DbDep, Services, ServicesDep, StoreDep
 from microbake.service.problems import ApiError
 from microbake.service.routes._blobs import blob_response, lookup
-from microbake.service.store import Spool, TooLarge, is_disk_full, spool
-from microbake.worker.pipeline import media_type_for
+from microbake.service.store import BlobStore, Spool, TooLarge, is_disk_full, spool
 
 router = APIRouter(prefix="/v1/assets", tags=["assets"])
 
@@ -204,33 +205,33 @@ async def _multipart_upload(
 async def upload_asset(
     request: Request,
     response: Response,
+    services: ServicesDep,
     filename: Annotated[str | None, Query(description="File name for a raw body (its suffix tells the kind)")] = None,
 ) -> Asset:
     """Stores an upload by its SHA-256, hashing while it streams; the same bytes again
     answer 200 with the first record."""
-    state = request.app.state
-    settings = state.settings
+    settings = services.settings
     limit = settings.max_upload_bytes
     length = request.headers.get("content-length")
     if length and length.isdigit() and int(length) > limit + 1024 * 1024:
         raise ApiError(413, f"the upload is {length} bytes; the limit is {limit} (MICROBAKE_MAX_UPLOAD_BYTES)")
     # the event loop runs this: a plain counter is exact
-    if getattr(state, "uploads_in_progress", 0) >= settings.max_concurrent_uploads:
+    if services.uploads_in_progress >= settings.max_concurrent_uploads:
         raise ApiError(
             503,
             f"{settings.max_concurrent_uploads} uploads are in progress (MICROBAKE_MAX_CONCURRENT_UPLOADS); "
             "send it again after Retry-After seconds",
             headers={"Retry-After": "5"},
         )
-    state.uploads_in_progress = getattr(state, "uploads_in_progress", 0) + 1
+    services.uploads_in_progress += 1
     try:
-        return await _upload(request, response, filename)
+        return await _upload(request, response, services, filename)
     finally:
-        state.uploads_in_progress -= 1
+        services.uploads_in_progress -= 1
 
 
-async def _upload(request: Request, response: Response, filename: str | None) -> Asset:
-    settings, db, store = request.app.state.settings, request.app.state.db, request.app.state.store
+async def _upload(request: Request, response: Response, services: Services, filename: str | None) -> Asset:
+    settings, db, store = services.settings, services.db, services.store
     limit, timeout = settings.max_upload_bytes, settings.upload_read_timeout
     ctype = request.headers.get("content-type", "")
     tmp_dir = settings.data_dir / "tmp"
@@ -276,7 +277,7 @@ async def _upload(request: Request, response: Response, filename: str | None) ->
     return record
 
 
-def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: str) -> tuple[Asset, bool]:
+def _store_upload(db: Database, store: BlobStore, path: Path, sha: str, size: int, name: str) -> tuple[Asset, bool]:
     """Stores a spooled upload and its record: (record, created). When the record cannot be
     written (a full disk), a blob this call stored is deleted again: nothing half-stored."""
     from sqlalchemy.exc import IntegrityError as DuplicateRow
@@ -315,8 +316,8 @@ def _store_upload(db: Any, store: Any, path: Path, sha: str, size: int, name: st
     return _record(row), True
 
 
-def _lookup(request: Request, sha256: str) -> AssetRow:
-    return lookup(request, AssetRow, sha256, f"no asset {sha256}; upload it with POST /v1/assets")
+def _lookup(db: Database, sha256: str) -> AssetRow:
+    return lookup(db, AssetRow, sha256, f"no asset {sha256}; upload it with POST /v1/assets")
 
 
 @router.get(
@@ -326,12 +327,12 @@ def _lookup(request: Request, sha256: str) -> AssetRow:
     response_class=StreamingResponse,
     responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
 )
-def download_asset(request: Request, sha256: str) -> StreamingResponse:
-    row = _lookup(request, sha256)
-    return blob_response(request, sha256, row.media_type, row.size, row.filename)
+def download_asset(db: DbDep, store: StoreDep, sha256: str) -> StreamingResponse:
+    row = _lookup(db, sha256)
+    return blob_response(store, sha256, row.media_type, row.size, row.filename)
 
 
 @router.head("/{sha256}", operation_id="head_asset", dependencies=[Depends(require("read"))])
-def head_asset(request: Request, sha256: str) -> Response:
-    row = _lookup(request, sha256)
+def head_asset(db: DbDep, sha256: str) -> Response:
+    row = _lookup(db, sha256)
     return Response(media_type=row.media_type, headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"'})

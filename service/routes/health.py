@@ -5,8 +5,11 @@ from __future__ import annotations
 import shutil
 from typing import Any
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
+
+from microbake.service.config import Settings
+from microbake.service.deps import Services, ServicesDep
 
 router = APIRouter(tags=["health"])
 
@@ -18,9 +21,9 @@ def healthz() -> dict[str, str]:
 
 
 @router.get("/readyz", operation_id="readyz", responses={503: {"description": "A dependency is down"}})
-def readyz(request: Request) -> Response:
+def readyz(services: ServicesDep) -> Response:
     """Database, store and broker answer; the data directory's disk has ``min_free_bytes`` free."""
-    state = request.app.state
+    state = services
     checks: dict[str, Any] = {}
     probes = [("database", state.db.ping), ("store", state.store.ping), ("broker", state.broker_ping)]
     probes.append(("disk", lambda: _disk(state.settings)))
@@ -33,7 +36,7 @@ def readyz(request: Request) -> Response:
             checks[name] = f"error: {type(e).__name__}: {e}"
     ok = all(v == "ok" for v in checks.values())
     body = {"status": "ok" if ok else "unavailable", "checks": checks}
-    if getattr(state, "worker_status", None) is not None:
+    if state.worker_status is not None:
         body["worker"] = state.worker_status()
     if ok:
         return JSONResponse(body)
@@ -45,7 +48,7 @@ def readyz(request: Request) -> Response:
     )
 
 
-def _disk(settings: Any) -> None:
+def _disk(settings: Settings) -> None:
     free = shutil.disk_usage(settings.data_dir).free
     if free < settings.min_free_bytes:
         raise OSError(
@@ -54,7 +57,7 @@ def _disk(settings: Any) -> None:
         )
 
 
-def _worker(state: Any) -> None:
+def _worker(state: Services) -> None:
     """The embedded worker's process runs (``serve``'s supervisor), and some worker consumes
     the queue: jobs sent longer than ``stale_after`` ago still queued while none is running
     means none does (a stopped, wedged or missing worker)."""
@@ -64,7 +67,7 @@ def _worker(state: Any) -> None:
 
     from microbake.service.db import Job, utcnow
 
-    status = state.worker_status() if getattr(state, "worker_status", None) is not None else None
+    status = state.worker_status() if state.worker_status is not None else None
     if status is not None and not status["alive"]:
         raise RuntimeError(
             f"the worker process is not running (last exit {status['last_exit']}, "
@@ -94,9 +97,9 @@ def _worker(state: Any) -> None:
 
 
 @router.get("/metrics", operation_id="metrics", response_class=PlainTextResponse)
-def metrics(request: Request) -> Response:
+def metrics(services: ServicesDep) -> Response:
     """Jobs by state, queue depth, job durations, bake throughput, reaper and GC failures
     (Prometheus text format; counters never go down, garbage collection included)."""
     from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-    return Response(generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST)
+    return Response(generate_latest(services.metrics.registry), media_type=CONTENT_TYPE_LATEST)

@@ -7,20 +7,21 @@ import hashlib
 import json
 import logging
 import uuid
-from datetime import UTC, datetime
+from datetime import datetime
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Header, Query, Request, Response
+from fastapi import APIRouter, Depends, Header, Query, Response
 from pydantic import ValidationError
 from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
+from microbake.api.contract import BAKER_VERSION
 from microbake.api.models import Job, JobCreate, JobList, JobStatus, normalise_params
 from microbake.service.auth import require
-from microbake.service.db import Asset, utcnow
+from microbake.service.db import Asset, Database, aware, utcnow
 from microbake.service.db import Job as JobRow
+from microbake.service.deps import DbDep, Services, ServicesDep
 from microbake.service.problems import ApiError
-from microbake.worker.pipeline import BAKER_VERSION
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 log = logging.getLogger("microbake.service")
@@ -28,17 +29,13 @@ log = logging.getLogger("microbake.service")
 _ROLES = {"omm": {"mesh", "texture", "files"}, "dmm-compress": {"bary", "mesh"}, "validate": {"bary", "mesh"}}
 
 
-def _aware(t: datetime | None) -> datetime | None:
-    return t.replace(tzinfo=UTC) if t is not None and t.tzinfo is None else t
-
-
 def to_model(row: JobRow, cached: bool = False) -> Job:
     return Job.model_validate(
         {
             "id": row.id, "kind": row.kind, "status": row.status, "cached": cached, "progress": row.progress,
             "stage": row.stage, "inputs": row.inputs, "params": row.params, "attempts": row.attempts,
-            "worker": row.worker, "created_at": _aware(row.created_at), "started_at": _aware(row.started_at),
-            "finished_at": _aware(row.finished_at), "manifest": row.manifest or [], "stats": row.stats,
+            "worker": row.worker, "created_at": aware(row.created_at), "started_at": aware(row.started_at),
+            "finished_at": aware(row.finished_at), "manifest": row.manifest or [], "stats": row.stats,
             "bake_seconds": row.bake_seconds,
             "validation": row.validation, "error": row.error,
         }
@@ -63,7 +60,7 @@ def _cache_key(kind: str, inputs: dict[str, Any], params: dict[str, Any]) -> str
     dependencies=[Depends(require("write"))],
 )
 def create_job(
-    request: Request,
+    services: ServicesDep,
     response: Response,
     body: JobCreate,
     idempotency_key: Annotated[str | None, Header(max_length=256)] = None,
@@ -71,7 +68,7 @@ def create_job(
     """Queues a bake. An identical finished request (inputs, normalised params, baker
     version) answers at once with that job (``cached: true``); a repeated Idempotency-Key
     answers with the first job."""
-    db = request.app.state.db
+    db = services.db
     if idempotency_key:
         with db.session() as s:
             row = s.scalars(select(JobRow).where(JobRow.idempotency_key == idempotency_key)).first()
@@ -133,13 +130,13 @@ def create_job(
             first = s.scalars(select(JobRow).where(JobRow.idempotency_key == idempotency_key)).one()
         response.status_code = 200
         return to_model(first)
-    if not _send(request, row.id):
+    if not _send(services, row.id):
         # not sent: take the job back, so a retry of this request (with or without its
         # Idempotency-Key) makes it once; a job a worker already took stays (it was sent)
         with db.session() as s:
             gone = s.execute(
                 delete(JobRow).where(JobRow.id == row.id, JobRow.status == "queued", JobRow.attempts == 0)
-            ).rowcount
+            ).rowcount  # type: ignore[attr-defined]
         if gone:
             raise ApiError(
                 503,
@@ -154,13 +151,13 @@ def create_job(
 RETRY_AFTER = 5  # seconds, for a 503 when the broker is down
 
 
-def _send(request: Request, job_id: str) -> bool:
+def _send(services: Services, job_id: str) -> bool:
     """Enqueues the job; False (logged, counted) when the broker cannot be reached."""
     try:
-        request.app.state.enqueue(job_id)
+        services.enqueue(job_id)
         return True
     except Exception as e:
-        request.app.state.metrics.enqueue_failures.inc()
+        services.metrics.enqueue_failures.inc()
         log.warning("job %s: not sent to the broker (%s: %s)", job_id, type(e).__name__, e)
         return False
 
@@ -187,8 +184,8 @@ def _job_id(job_id: str) -> str:
     return job_id
 
 
-def _get(request: Request, job_id: str) -> JobRow:
-    with request.app.state.db.session() as s:
+def _get(db: Database, job_id: str) -> JobRow:
+    with db.session() as s:
         row: JobRow | None = s.get(JobRow, _job_id(job_id))
     if row is None:
         raise ApiError(404, f"no job {job_id}")
@@ -202,20 +199,20 @@ def _get(request: Request, job_id: str) -> JobRow:
     dependencies=[Depends(require("read"))],
     responses={404: {"description": "Unknown job"}},
 )
-def get_job(request: Request, job_id: str) -> Job:
-    return to_model(_get(request, job_id))
+def get_job(db: DbDep, job_id: str) -> Job:
+    return to_model(_get(db, job_id))
 
 
 @router.get("", operation_id="list_jobs", response_model=JobList, dependencies=[Depends(require("read"))])
 def list_jobs(
-    request: Request,
+    db: DbDep,
     status: Annotated[JobStatus | None, Query()] = None,
     kind: Annotated[str | None, Query(pattern="^(omm|dmm-compress|validate)$")] = None,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     cursor: Annotated[str | None, Query(description="next_cursor of the previous page")] = None,
 ) -> JobList:
     """Newest first."""
-    with request.app.state.db.session() as s:
+    with db.session() as s:
         q = select(JobRow)
         count = select(func.count()).select_from(JobRow)
         if status:
@@ -247,8 +244,8 @@ def list_jobs(
     dependencies=[Depends(require("write"))],
     responses={404: {"description": "Unknown job"}, 409: {"description": "Already finished"}},
 )
-def cancel_job(request: Request, job_id: str) -> Job:
-    with request.app.state.db.session() as s:
+def cancel_job(db: DbDep, job_id: str) -> Job:
+    with db.session() as s:
         row: JobRow | None = s.get(JobRow, _job_id(job_id))
         if row is None:
             raise ApiError(404, f"no job {job_id}")
@@ -256,7 +253,7 @@ def cancel_job(request: Request, job_id: str) -> Job:
             raise ApiError(409, f"job {job_id} already {row.status}; nothing to cancel")
         if row.status != "canceled":
             row.status, row.stage, row.finished_at = "canceled", "canceled", utcnow()
-    return to_model(_get(request, job_id))
+    return to_model(_get(db, job_id))
 
 
 @router.post(
@@ -267,8 +264,8 @@ def cancel_job(request: Request, job_id: str) -> Job:
     dependencies=[Depends(require("write"))],
     responses={404: {"description": "Unknown job"}, 409: {"description": "Not failed"}},
 )
-def retry_job(request: Request, job_id: str) -> Job:
-    with request.app.state.db.session() as s:
+def retry_job(services: ServicesDep, job_id: str) -> Job:
+    with services.db.session() as s:
         row: JobRow | None = s.get(JobRow, _job_id(job_id))
         if row is None:
             raise ApiError(404, f"no job {job_id}")
@@ -276,11 +273,11 @@ def retry_job(request: Request, job_id: str) -> Job:
             raise ApiError(409, f"job {job_id} is {row.status}; only failed or canceled jobs are retried")
         row.status, row.stage, row.progress, row.error = "queued", "queued for retry", 0.0, None
         row.finished_at, row.worker, row.attempts, row.heartbeat_at = None, None, 0, utcnow()
-    if not _send(request, job_id):  # queued: the reaper sends it once the broker answers
+    if not _send(services, job_id):  # queued: the reaper sends it once the broker answers
         raise ApiError(
             503,
             f"the job broker is unreachable; job {job_id} is queued again and will be sent when the broker "
             "answers (retrying this request is not needed)",
             headers={"Retry-After": str(RETRY_AFTER)},
         )
-    return to_model(_get(request, job_id))
+    return to_model(_get(services.db, job_id))

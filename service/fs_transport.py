@@ -19,6 +19,8 @@ from typing import Any
 from kombu.transport import TRANSPORT_ALIASES, filesystem
 from kombu.utils import json as kjson
 
+from microbake.files import atomic_write
+
 __all__ = ["SCHEME", "Transport", "register"]
 
 SCHEME = "microbake-fs"
@@ -27,14 +29,9 @@ SCHEME = "microbake-fs"
 class Channel(filesystem.Channel):
     def _put(self, queue: Any, message: Any, **kwargs: Any) -> None:  # type: ignore[override]
         name = f"{round(monotonic() * 1000)}_{uuid.uuid4()}.{queue}.msg"
-        final = Path(self.data_folder_out) / name
-        tmp = final.with_name(f".{name}.tmp")
-        with open(tmp, "wb") as f:
-            data = str(kjson.dumps(message))  # type: ignore[no-untyped-call]
-            f.write(data.encode("utf-8"))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, final)  # atomic: a consumer sees the whole file or none
+        data = str(kjson.dumps(message))  # type: ignore[no-untyped-call]
+        # atomic: a consumer sees the whole file or none (the temporary name starts with ".")
+        atomic_write(Path(self.data_folder_out) / name, data.encode("utf-8"))
 
     def _get(self, queue: Any, timeout: Any = None) -> Any:
         find = f"{queue}.msg"
@@ -66,4 +63,4 @@ class Transport(filesystem.Transport):
 
 
 def register() -> None:
-    TRANSPORT_ALIASES[SCHEME] = "microbake.worker.fs_transport:Transport"
+    TRANSPORT_ALIASES[SCHEME] = "microbake.service.fs_transport:Transport"

@@ -23,6 +23,7 @@ from typing import Any
 from microbake import bary, dmm, images, omm, omm_assets
 from microbake.cancel import CancelToken
 from microbake.errors import InputError, LimitExceeded
+from microbake.service.config import Settings, default
 
 __all__ = ["InputLimits", "JobInputError", "Output", "Result", "run_pipeline"]
 
@@ -36,12 +37,16 @@ class JobInputError(InputError):
 @dataclasses.dataclass(frozen=True)
 class InputLimits:
     """How large an input may get once unpacked or decoded; each is checked before the
-    allocation it bounds. The defaults are the settings' (service/config.py)."""
+    allocation it bounds. The defaults are the settings' (one source: service/config.py)."""
 
-    max_unpacked_bytes: int = 1 << 31  # a zip's members together; a glTF and the files it reads
-    max_zip_members: int = 10_000
-    max_image_pixels: int = images.MAX_PIXELS  # per texture, from its header
-    max_triangles: int = omm_assets.MAX_TRIANGLES
+    max_unpacked_bytes: int = default("max_unpacked_bytes")  # a zip's members together; a glTF and its files
+    max_zip_members: int = default("max_zip_members")
+    max_image_pixels: int = default("max_image_pixels")  # per texture, from its header
+    max_triangles: int = default("max_triangles")
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> InputLimits:
+        return cls(**{f.name: getattr(settings, f.name) for f in dataclasses.fields(cls)})
 
     def exceeded(self, e: LimitExceeded) -> JobInputError:
         """The library's message, plus the setting that raises the limit."""

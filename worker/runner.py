@@ -135,9 +135,7 @@ def run_job(job_id: str, settings: Settings, db: Database, store: BlobStore) -> 
     try:
         files, names = _fetch(inputs, db, store, work)
         params["_threads"] = settings.bake_threads
-        limits = InputLimits(
-            settings.max_unpacked_bytes, settings.max_zip_members, settings.max_image_pixels, settings.max_triangles
-        )
+        limits = InputLimits.from_settings(settings)
         result = run_pipeline(kind, files, names, params, work, progress, limits, token)
         if token.canceled:
             raise errors.Canceled("canceled")

@@ -156,12 +156,10 @@ def test_migrations_and_models(tmp_path: Path, backend: str) -> None:
 
 
 def test_reaper_resends_lost_messages_and_requeues_silent_workers(tmp_path: Path) -> None:
-    from microbake.service.config import load_settings
+    from microbake.service.config import Settings
     from microbake.service.reaper import reap
 
-    settings = load_settings(
-        env={"MICROBAKE_DATA_DIR": str(tmp_path), "MICROBAKE_STALE_AFTER": "5", "MICROBAKE_MAX_ATTEMPTS": "2"}
-    )
+    settings = Settings(data_dir=tmp_path, stale_after=5, max_attempts=2)
     db = Database(settings.database_url)
     db.migrate()
     old, now = utcnow() - dt.timedelta(seconds=60), utcnow()

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from microbake import images
 from microbake.api.models import normalise_params
-from microbake.service.config import load_settings
+from microbake.service.config import Settings
 from microbake.service.db import Asset, Database, Job
 from microbake.service.store import make_store
 from microbake.worker.runner import run_job
@@ -19,10 +20,8 @@ from microbake.worker.runner import run_job
 from ..service.conftest import wait_until
 
 
-def _service(tmp_path: Path, **env: str):  # type: ignore[no-untyped-def]
-    settings = load_settings(
-        env={"MICROBAKE_DATA_DIR": str(tmp_path / "data"), "MICROBAKE_HEARTBEAT_SECONDS": "0.2", **env}
-    )
+def _service(tmp_path: Path, **env: Any):  # type: ignore[no-untyped-def]
+    settings = Settings(data_dir=tmp_path / "data", heartbeat_seconds=0.2, **env)
     db = Database(settings.database_url)
     db.migrate()
     return settings, db, make_store(settings)
@@ -84,7 +83,7 @@ def test_cancel_stops_the_native_bake(tmp_path: Path) -> None:
 
 
 def test_the_soft_time_limit_stops_the_native_bake(tmp_path: Path) -> None:
-    settings, db, store = _service(tmp_path, MICROBAKE_JOB_TIME_LIMIT="60", MICROBAKE_JOB_SOFT_TIME_LIMIT="1")
+    settings, db, store = _service(tmp_path, job_time_limit=60, job_soft_time_limit=1)
     job = _slow_omm_job(tmp_path, db, store)
     assert _run_and_cancel(settings, db, store, job, cancel=False) == "timed out"
     assert not [t for t in threading.enumerate() if t.name == "omm-bake"]

@@ -65,7 +65,7 @@ class Settings(BaseSettings):
     stale_after: float = Field(30.0, gt=0)  # a running job without a heartbeat this long is re-queued
     max_attempts: int = Field(3, ge=1)
     gc_retention_seconds: int = Field(7 * 24 * 3600, ge=0)
-    gc_interval: float = Field(3600.0, gt=0)
+    gc_interval: float = Field(3600.0, ge=0)  # 0: a collection every reaper pass
     worker_concurrency: int = Field(1, ge=1)
     bake_threads: int = Field(1, ge=1)
     max_unpacked_bytes: int = Field(1 << 31, gt=0)  # a job's zip members together; a glTF and the files it reads

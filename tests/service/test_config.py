@@ -42,11 +42,11 @@ def test_defaults_live_under_the_data_dir(tmp_path: Path, env) -> None:  # type:
 
 
 def test_flags_win_over_the_environment(tmp_path: Path, env) -> None:  # type: ignore[no-untyped-def]
-    env(DATA_DIR="/nowhere", JOB_TIME_LIMIT="100", S3_ENDPOINT_URL="", BAKE_THREADS="4")
+    env(DATA_DIR="/nowhere", JOB_TIME_LIMIT="100", S3_ENDPOINT_URL="", BAKE_THREADS="4", GC_INTERVAL="0")
     s = load_settings({"data_dir": str(tmp_path), "store": None})
     assert s.data_dir == tmp_path.resolve() and s.store == "fs"
     assert s.job_time_limit == 100 and s.job_soft_time_limit == 70 and s.s3_endpoint_url is None
-    assert s.bake_threads == 4
+    assert s.bake_threads == 4 and s.gc_interval == 0  # 0: a collection every reaper pass
 
 
 def test_toml_file_and_environment(tmp_path: Path, env) -> None:  # type: ignore[no-untyped-def]

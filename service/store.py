@@ -13,14 +13,14 @@ import errno
 import hashlib
 import os
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, Protocol
 
 from microbake.api.contract import is_sha256
 from microbake.files import AtomicFile, atomic_write, move_into_place
 
-__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store"]
+__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store", "verified"]
 
 CHUNK = 1 << 20
 DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
@@ -40,6 +40,17 @@ def is_disk_full(e: BaseException) -> bool:
 
 class IntegrityError(RuntimeError):
     """A stored blob no longer matches its name."""
+
+
+def verified(sha256: str, chunks: Iterable[bytes]) -> Iterator[bytes]:
+    """``chunks`` passed on while they are hashed: the one check that a blob's bytes still
+    match its name (IntegrityError after the last chunk when they do not)."""
+    h = hashlib.sha256()
+    for chunk in chunks:
+        h.update(chunk)
+        yield chunk
+    if h.hexdigest() != sha256:
+        raise IntegrityError(f"blob {sha256} is corrupt")
 
 
 class TooLarge(ValueError):
@@ -137,19 +148,11 @@ class FileStore:
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
         """The bytes in chunks; the hash is checked as they go (IntegrityError at the end)."""
-        h = hashlib.sha256()
         with open(self.path(sha256), "rb") as f:
-            while chunk := f.read(CHUNK):
-                h.update(chunk)
-                yield chunk
-        if h.hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
+            yield from verified(sha256, iter(lambda: f.read(CHUNK), b""))
 
     def get_bytes(self, sha256: str) -> bytes:
-        data = self.path(sha256).read_bytes()
-        if hashlib.sha256(data).hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
-        return data
+        return b"".join(self.open_chunks(sha256))
 
     def size(self, sha256: str) -> int:
         return self.path(sha256).stat().st_size
@@ -234,12 +237,7 @@ class S3Store:
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
         body = self.s3.get_object(Bucket=self.bucket, Key=self.key(sha256))["Body"]
-        h = hashlib.sha256()
-        for chunk in body.iter_chunks(CHUNK):
-            h.update(chunk)
-            yield chunk
-        if h.hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
+        yield from verified(sha256, body.iter_chunks(CHUNK))
 
     def get_bytes(self, sha256: str) -> bytes:
         return b"".join(self.open_chunks(sha256))

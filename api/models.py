@@ -15,6 +15,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from microbake import dispc1, omm
 
+from microbake.api.contract import SHA256_PATTERN
+
 __all__ = [
     "Asset",
     "DmmParams",
@@ -30,7 +32,7 @@ __all__ = [
     "normalise_params",
 ]
 
-Sha256 = Annotated[str, Field(pattern=r"^[0-9a-f]{64}$", examples=["9f2c" + "0" * 60])]
+Sha256 = Annotated[str, Field(pattern=SHA256_PATTERN, examples=["9f2c" + "0" * 60])]
 JobKind = Literal["omm", "dmm-compress", "validate"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "canceled"]
 

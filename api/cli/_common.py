@@ -13,7 +13,7 @@ import annotated_types
 import typer
 from pydantic import BaseModel, ValidationError
 
-from microbake.gltf import atomic_write
+from microbake.files import atomic_write
 
 R = TypeVar("R")
 
@@ -49,7 +49,7 @@ def read_input(path: Path) -> bytes:
 
 def write_output(path: Path, data: bytes) -> None:
     """Atomic: a temporary file beside the target, fsynced, then renamed over it; the mode a
-    plain ``open()`` would give (``gltf.atomic_write``)."""
+    plain ``open()`` would give (``microbake.files.atomic_write``)."""
     if not path.parent.is_dir():
         fail(f"cannot write {path}: no such directory", code=EXIT_UNREADABLE)
     try:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import hmac
 
-from fastapi import Request, Security
+from fastapi import Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from microbake.service.deps import ServicesDep
 from microbake.service.problems import ApiError
 
 __all__ = ["bearer", "require"]
@@ -25,11 +26,10 @@ def require(scope: str):  # type: ignore[no-untyped-def]
     """A dependency: the request must carry a token with ``scope`` (write includes read)."""
 
     def check(
-        request: Request,
+        services: ServicesDep,
         credentials: HTTPAuthorizationCredentials | None = Security(bearer, scopes=[scope]),  # noqa: B008
     ) -> None:
-        settings = request.app.state.settings
-        if request.app.state.open_access:
+        if services.open_access:
             return
         challenge = {"WWW-Authenticate": 'Bearer realm="microbake"'}
         if credentials is None:
@@ -39,7 +39,7 @@ def require(scope: str):  # type: ignore[no-untyped-def]
                 headers=challenge,
             )
         sent = credentials.credentials.encode("latin-1")  # the header's bytes (any, not only ASCII)
-        for t in settings.tokens:
+        for t in services.settings.tokens:
             if hmac.compare_digest(t.token.encode(), sent):
                 if scope == "write" and t.scope != "write":
                     raise ApiError(403, "this token has read scope; the request needs a write token")

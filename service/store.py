@@ -12,13 +12,15 @@ import contextlib
 import errno
 import hashlib
 import os
-import tempfile
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, Protocol
 
-__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store"]
+from microbake.api.contract import is_sha256
+from microbake.files import AtomicFile, atomic_write, move_into_place
+
+__all__ = ["BlobStore", "FileStore", "IntegrityError", "S3Store", "TooLarge", "is_disk_full", "make_store", "verified"]
 
 CHUNK = 1 << 20
 DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
@@ -38,6 +40,17 @@ def is_disk_full(e: BaseException) -> bool:
 
 class IntegrityError(RuntimeError):
     """A stored blob no longer matches its name."""
+
+
+def verified(sha256: str, chunks: Iterable[bytes]) -> Iterator[bytes]:
+    """``chunks`` passed on while they are hashed: the one check that a blob's bytes still
+    match its name (IntegrityError after the last chunk when they do not)."""
+    h = hashlib.sha256()
+    for chunk in chunks:
+        h.update(chunk)
+        yield chunk
+    if h.hexdigest() != sha256:
+        raise IntegrityError(f"blob {sha256} is corrupt")
 
 
 class TooLarge(ValueError):
@@ -65,14 +78,11 @@ class Spool:
     ``(path, sha256, size)``; ``abort()`` removes the file."""
 
     def __init__(self, folder: Path, limit: int) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix="upload-", dir=folder)
-        self.path, self.limit, self.size = Path(name), limit, 0
-        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
+        self._file = AtomicFile(folder, "upload")
+        self.path, self.limit, self.size = self._file.path, limit, 0
         self._hash = hashlib.sha256()
 
     def write(self, data: bytes | memoryview) -> None:
-        assert self._file is not None
         self.size += len(data)
         if self.size > self.limit:
             raise TooLarge(self.limit)
@@ -80,19 +90,10 @@ class Spool:
         self._file.write(data)
 
     def finish(self) -> tuple[Path, str, int]:
-        assert self._file is not None
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        self._file = None
-        return self.path, self._hash.hexdigest(), self.size
+        return self._file.close(), self._hash.hexdigest(), self.size
 
     def abort(self) -> None:
-        if self._file is not None:
-            with contextlib.suppress(OSError):  # a full disk fails the flush of what is buffered
-                self._file.close()
-            self._file = None
-        self.path.unlink(missing_ok=True)
+        self._file.abort()
 
 
 async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple[Path, str, int]:
@@ -111,7 +112,7 @@ async def spool(chunks: AsyncIterator[bytes], folder: Path, limit: int) -> tuple
 
 
 def _check(sha256: str) -> None:
-    if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
+    if not is_sha256(sha256):
         raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
 
 
@@ -136,31 +137,20 @@ class FileStore:
             _touch(dst)
             return
         dst.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(path, dst)
-        _fsync_dir(dst.parent)
+        move_into_place(path, dst)
 
     def put_bytes(self, data: bytes) -> str:
         sha = hashlib.sha256(data).hexdigest()
         if self.exists(sha):
             _touch(self.path(sha))
             return sha
-        fd, name = tempfile.mkstemp(prefix="blob-", dir=self.tmp)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        self.put_file(Path(name), sha)
+        atomic_write(self.path(sha), data, tmp_dir=self.tmp)  # no temporary file in a blob folder
         return sha
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
         """The bytes in chunks; the hash is checked as they go (IntegrityError at the end)."""
-        h = hashlib.sha256()
         with open(self.path(sha256), "rb") as f:
-            while chunk := f.read(CHUNK):
-                h.update(chunk)
-                yield chunk
-        if h.hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
+            yield from verified(sha256, iter(lambda: f.read(CHUNK), b""))
 
     def open_range(self, sha256: str, start: int, stop: int) -> Iterator[bytes]:
         """Bytes ``start`` to ``stop`` (excluded), read from there: a part cannot be checked
@@ -176,10 +166,7 @@ class FileStore:
                 yield chunk
 
     def get_bytes(self, sha256: str) -> bytes:
-        data = self.path(sha256).read_bytes()
-        if hashlib.sha256(data).hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
-        return data
+        return b"".join(self.open_chunks(sha256))
 
     def size(self, sha256: str) -> int:
         return self.path(sha256).stat().st_size
@@ -206,17 +193,6 @@ def _touch(path: Path) -> None:
     """Stored again: the blob is as young as its newest use (garbage collection's age check)."""
     with contextlib.suppress(FileNotFoundError):  # collected in between: the record check sees it
         os.utime(path)
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class S3Store:
@@ -275,12 +251,7 @@ class S3Store:
 
     def open_chunks(self, sha256: str) -> Iterator[bytes]:
         body = self.s3.get_object(Bucket=self.bucket, Key=self.key(sha256))["Body"]
-        h = hashlib.sha256()
-        for chunk in body.iter_chunks(CHUNK):
-            h.update(chunk)
-            yield chunk
-        if h.hexdigest() != sha256:
-            raise IntegrityError(f"blob {sha256} is corrupt")
+        yield from verified(sha256, body.iter_chunks(CHUNK))
 
     def open_range(self, sha256: str, start: int, stop: int) -> Iterator[bytes]:
         """Bytes ``start`` to ``stop`` (excluded): a ranged GET of the object (not hash-checked)."""

@@ -3,15 +3,18 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any, TypeVar
+
+import re
 
 from fastapi import Request, Response
 from fastapi.responses import StreamingResponse
 
+from microbake.api.contract import is_sha256
+from microbake.service.db import Database
 from microbake.service.problems import ApiError, content_disposition
+from microbake.service.store import BlobStore
 
-_SHA = re.compile(r"^[0-9a-f]{64}$")
 _RANGE = re.compile(r"^[ \t]*([0-9]*)[ \t]*-[ \t]*([0-9]*)[ \t]*$")
 _HUGE = 10**18  # any position of more digits is past every blob (and int() stays cheap)
 Row = TypeVar("Row")
@@ -71,18 +74,18 @@ def download_responses(what: str, *, head: bool = False) -> dict[int | str, dict
     }
 
 
-def lookup(request: Request, model: type[Row], sha256: str, missing: str) -> Row:
+def lookup(db: Database, model: type[Row], sha256: str, missing: str) -> Row:
     """The record named by ``sha256`` (422 for a malformed digest, 404 with ``missing``)."""
-    if not _SHA.match(sha256):
+    if not is_sha256(sha256):
         raise ApiError(422, f"{sha256!r} is not a SHA-256 hex digest (64 lowercase hex digits)")
-    with request.app.state.db.session() as s:
+    with db.session() as s:
         row: Row | None = s.get(model, sha256)
     if row is None:
         raise ApiError(404, missing)
     return row
 
 
-def blob_response(request: Request, sha256: str, media_type: str, size: int, name: str) -> Response:
+def blob_response(request: Request, store: BlobStore, sha256: str, media_type: str, size: int, name: str) -> Response:
     """The blob, or the byte range asked for, streamed from the store (a whole blob's hash is
     checked as it goes); no body for HEAD; 304 when ``If-None-Match`` holds the ETag."""
     etag = f'"{sha256}"'
@@ -98,7 +101,6 @@ def blob_response(request: Request, sha256: str, media_type: str, size: int, nam
     if_range = request.headers.get("if-range")
     if if_range is None or if_range.strip() == etag:  # weak tags and dates never match (RFC 9110 13.1.5)
         span = byte_range(request.headers.get("range"), size)
-    store = request.app.state.store
     if span is None:
         status, length = 200, size
     else:

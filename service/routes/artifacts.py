@@ -7,15 +7,16 @@ from typing import Any
 from fastapi import APIRouter, Depends, Request, Response
 
 from microbake.service.auth import require
-from microbake.service.db import Artifact
+from microbake.service.db import Artifact, Database
+from microbake.service.deps import DbDep, StoreDep
 from microbake.service.problems import ApiError
 from microbake.service.routes._blobs import DOWNLOAD_PARAMETERS, blob_response, download_responses, lookup
 
 router = APIRouter(prefix="/v1/artifacts", tags=["artifacts"], dependencies=[Depends(require("read"))])
 
 
-def _lookup(request: Request, sha256: str) -> Artifact:
-    return lookup(request, Artifact, sha256, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
+def _lookup(db: Database, sha256: str) -> Artifact:
+    return lookup(db, Artifact, sha256, f"no artifact {sha256}; artifacts are listed in a finished job's manifest")
 
 
 @router.get(
@@ -25,10 +26,10 @@ def _lookup(request: Request, sha256: str) -> Artifact:
     responses=download_responses("artifact"),
     openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
 )
-def download_artifact(request: Request, sha256: str) -> Response:
+def download_artifact(request: Request, db: DbDep, store: StoreDep, sha256: str) -> Response:
     """The artifact's bytes; a single byte range resumes a download, If-None-Match revalidates."""
-    row = _lookup(request, sha256)
-    return blob_response(request, sha256, row.media_type, row.size, row.name)
+    row = _lookup(db, sha256)
+    return blob_response(request, store, sha256, row.media_type, row.size, row.name)
 
 
 @router.head(
@@ -38,23 +39,23 @@ def download_artifact(request: Request, sha256: str) -> Response:
     responses=download_responses("artifact", head=True),
     openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
 )
-def head_artifact(request: Request, sha256: str) -> Response:
+def head_artifact(request: Request, db: DbDep, store: StoreDep, sha256: str) -> Response:
     """The headers of the GET (size, ETag, Accept-Ranges...) without the body."""
-    row = _lookup(request, sha256)
-    return blob_response(request, sha256, row.media_type, row.size, row.name)
+    row = _lookup(db, sha256)
+    return blob_response(request, store, sha256, row.media_type, row.size, row.name)
 
 
 @router.get("/{sha256}/validation", operation_id="get_artifact_validation", responses={404: {"description": "Unknown"}})
-def artifact_validation(request: Request, sha256: str) -> dict[str, Any]:
-    row = _lookup(request, sha256)
+def artifact_validation(db: DbDep, sha256: str) -> dict[str, Any]:
+    row = _lookup(db, sha256)
     if row.validation is None:
         raise ApiError(404, f"artifact {sha256} ({row.name}) has no validation report")
     return {"sha256": sha256, "name": row.name, **row.validation}
 
 
 @router.get("/{sha256}/stats", operation_id="get_artifact_stats", responses={404: {"description": "Unknown"}})
-def artifact_stats(request: Request, sha256: str) -> dict[str, Any]:
-    row = _lookup(request, sha256)
+def artifact_stats(db: DbDep, sha256: str) -> dict[str, Any]:
+    row = _lookup(db, sha256)
     if row.stats is None:
         raise ApiError(404, f"artifact {sha256} ({row.name}) has no stats")
     return {"sha256": sha256, "name": row.name, **row.stats}

@@ -3,9 +3,8 @@
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
-
 import re
+from typing import Any, TypeVar
 
 from fastapi import Request, Response
 from fastapi.responses import StreamingResponse

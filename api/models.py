@@ -14,7 +14,6 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from microbake import dispc1, omm
-
 from microbake.api.contract import SHA256_PATTERN
 
 __all__ = [

@@ -13,7 +13,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from microbake import dispc1, omm
 from microbake.api.contract import SHA256_PATTERN
 
 __all__ = [
@@ -65,8 +64,20 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-_D = omm.DEFAULTS  # omm::BakeOptions' initialisers, in the Python vocabulary
-_MODE = "|".join(re.escape(m) for m in omm.ADDRESS_MODES)
+# The API process loads no native code, so the model spells the defaults of omm::BakeOptions
+# (its C++ initialisers) and the mode and format names; tests/api/test_omm_options.py checks
+# them against the native struct (microbake.omm.DEFAULTS, ADDRESS_MODES) and microbake.dispc1.
+ADDRESS_MODES = ("wrap", "mirror", "clamp", "border", "mirror-once")
+DISPC1_FORMATS = ("lvl3", "lvl4", "lvl5")
+_D: dict[str, Any] = {
+    "format": 4,
+    "opaque_above": True,
+    "border_alpha": 0.0,
+    "promotion": "force-opaque",
+    "special_indices": True,
+    "dedup": True,
+}
+_MODE = "|".join(re.escape(m) for m in ADDRESS_MODES)
 
 
 class OmmParams(_Strict):
@@ -91,9 +102,7 @@ class OmmParams(_Strict):
     address: str | None = Field(
         None,
         pattern=f"^({_MODE})(,({_MODE}))?$",
-        description="Address mode, one or u,v: "
-        + ", ".join(omm.ADDRESS_MODES)
-        + " (default: the sampler's; OBJ wrap).",
+        description="Address mode, one or u,v: " + ", ".join(ADDRESS_MODES) + " (default: the sampler's; OBJ wrap).",
     )
     border_alpha: float = Field(_D["border_alpha"], ge=0, le=1, description="Alpha outside the image (border).")
     promotion: Literal["force-opaque", "force-transparent", "nearest"] = Field(
@@ -113,8 +122,8 @@ class OmmParams(_Strict):
         """ "clamp,clamp" is "clamp": equal params, equal cache keys."""
         if value is None:
             return None
-        u, v = omm.parse_address(value)
-        return u if u == v else f"{u},{v}"
+        u, _, v = value.partition(",")  # the pattern admits one or two known modes
+        return u if not v or u == v else f"{u},{v}"
 
 
 class DmmParams(_Strict):
@@ -131,7 +140,10 @@ class DmmParams(_Strict):
     @field_validator("formats")
     @classmethod
     def _known_formats(cls, value: str) -> str:
-        dispc1.parse_formats(value)  # DispC1Error (a ValueError): unknown or no format
+        names = [n.strip().lower() for n in value.split(",")]
+        unknown = [n for n in names if n not in DISPC1_FORMATS]
+        if unknown or not value.strip():
+            raise ValueError(f"unknown DispC1 format {(unknown[0] if unknown else value)!r}: use lvl3, lvl4, lvl5")
         return value
 
 

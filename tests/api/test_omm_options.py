@@ -14,7 +14,7 @@ import pytest
 
 from microbake import _native, bary, images, omm, omm_assets
 from microbake.api.cli._omm import bake_cmd
-from microbake.api.models import OmmParams, normalise_params
+from microbake.api.models import DmmParams, OmmParams, normalise_params
 from microbake.worker.pipeline import run_pipeline
 
 from .test_cli import run
@@ -136,6 +136,27 @@ def test_model_defaults_are_the_native_initialisers() -> None:
     # no bake option of the model is missing from the native struct (or spelled otherwise)
     asset_level = set(inspect.signature(omm_assets.bake_asset).parameters) - {"mesh", "options"}
     assert set(OmmParams.model_fields) - asset_level <= {*omm.OPTIONS, "address"}
+
+
+def test_model_names_are_the_native_ones() -> None:
+    # the API process imports no native code: the model spells these, the native side decides
+    from microbake import dispc1
+    from microbake.api import models
+
+    assert tuple(omm.ADDRESS_MODES) == models.ADDRESS_MODES
+    assert set(models.DISPC1_FORMATS) == set(dispc1._FORMAT_NAMES)
+    for formats in ("lvl5,lvl4,lvl3", "LVL4", "lvl5, lvl3", "lvl6", "", "lvl5,,lvl3", "3"):
+        try:
+            dispc1.parse_formats(formats)
+            native_ok = True
+        except ValueError:
+            native_ok = False
+        try:
+            DmmParams(formats=formats)
+            model_ok = True
+        except ValueError:
+            model_ok = False
+        assert model_ok == native_ok, formats
 
 
 def test_cli_options_are_the_model_fields() -> None:

@@ -2,7 +2,9 @@
 
 Job parameters are validated and normalised here (defaults filled in, unknown keys
 rejected), so two requests that mean the same bake have the same normalised params, and
-so the same cache key.
+so the same cache key. They are strict: a value of the wrong JSON type is rejected, not
+coerced (``level: true`` or ``"4"``, ``auto: 1``), and so is a number that is not finite
+(``Infinity``, ``NaN``, which Python's JSON parser reads).
 """
 
 from __future__ import annotations
@@ -86,16 +88,29 @@ class OmmParams(_Strict):
     (those of microbake.omm.OPTIONS, plus address) reach omm::BakeOptions by name, and their
     defaults are its C++ initialisers (None: what the asset file says)."""
 
-    level: int | None = Field(None, ge=0, le=12, description="Subdivision level 0..12 (default 4, unless auto).")
-    auto: bool = Field(False, description="Levels from texel density instead of level.")
-    texels_per_microtri: float = Field(2.0, gt=0, description="auto: texels per micro-triangle.")
-    max_level: int = Field(8, ge=0, le=12, description="auto: the highest level.")
+    level: int | None = Field(
+        None, strict=True, ge=0, le=12, description="Subdivision level 0..12 (default 4, unless auto)."
+    )
+    auto: bool = Field(False, strict=True, description="Levels from texel density instead of level.")
+    texels_per_microtri: float = Field(
+        2.0, strict=True, allow_inf_nan=False, gt=0, description="auto: texels per micro-triangle."
+    )
+    max_level: int = Field(8, strict=True, ge=0, le=12, description="auto: the highest level.")
     format: Literal[2, 4] = Field(_D["format"], description="2 (2-state) or 4 (4-state).")
-    cutoff: float | None = Field(None, ge=0, le=1, description="Alpha cutoff (default: the material's; OBJ 0.5).")
+    cutoff: float | None = Field(
+        None,
+        strict=True,
+        allow_inf_nan=False,
+        ge=0,
+        le=1,
+        description="Alpha cutoff (default: the material's; OBJ 0.5).",
+    )
     compare: Literal["gt", "ge"] | None = Field(
         None, description="Opaque when alpha > (gt) or >= (ge) the cutoff (default: glTF ge, OBJ gt)."
     )
-    opaque_above: bool = Field(_D["opaque_above"], description="False: the side below the cutoff is the opaque one.")
+    opaque_above: bool = Field(
+        _D["opaque_above"], strict=True, description="False: the side below the cutoff is the opaque one."
+    )
     filter: Literal["linear", "nearest"] | None = Field(
         None, description="Texture filter, linear or nearest (default: the sampler's; OBJ linear)."
     )
@@ -104,17 +119,26 @@ class OmmParams(_Strict):
         pattern=f"^({_MODE})(,({_MODE}))?$",
         description="Address mode, one or u,v: " + ", ".join(ADDRESS_MODES) + " (default: the sampler's; OBJ wrap).",
     )
-    border_alpha: float = Field(_D["border_alpha"], ge=0, le=1, description="Alpha outside the image (border).")
+    border_alpha: float = Field(
+        _D["border_alpha"],
+        strict=True,
+        allow_inf_nan=False,
+        ge=0,
+        le=1,
+        description="Alpha outside the image (border).",
+    )
     promotion: Literal["force-opaque", "force-transparent", "nearest"] = Field(
         _D["promotion"], description="2-state unknowns: force-opaque, force-transparent or nearest."
     )
-    include_blend: bool = Field(False, description="Bake BLEND materials too (cutoff 0.5).")
-    mips: int = Field(1, ge=1, le=16, description="A known state holds in mips 0..N-1.")
-    max_array_bytes: int | None = Field(None, ge=0, description="Lower levels until the array data fits.")
+    include_blend: bool = Field(False, strict=True, description="Bake BLEND materials too (cutoff 0.5).")
+    mips: int = Field(1, strict=True, ge=1, le=16, description="A known state holds in mips 0..N-1.")
+    max_array_bytes: int | None = Field(None, strict=True, ge=0, description="Lower levels until the array data fits.")
     special_indices: bool = Field(
-        _D["special_indices"], description="Uniform triangles get a special index instead of a block."
+        _D["special_indices"], strict=True, description="Uniform triangles get a special index instead of a block."
     )
-    dedup: bool = Field(_D["dedup"], description="Identical UV triangles bake once, identical blocks share an OMM.")
+    dedup: bool = Field(
+        _D["dedup"], strict=True, description="Identical UV triangles bake once, identical blocks share an OMM."
+    )
 
     @field_validator("address")
     @classmethod
@@ -130,12 +154,18 @@ class DmmParams(_Strict):
     """The DispC1 compressor's options: the params of a dmm-compress job and the options of
     `microbake dmm compress` (see microbake.dmm.compress_bary)."""
 
-    psnr: float | None = Field(None, gt=0, description="Minimum PSNR per block in dB (default 50).")
-    max_error: int | None = Field(None, ge=0, description="Maximum |error| per value instead of a PSNR.")
+    psnr: float | None = Field(
+        None, strict=True, allow_inf_nan=False, gt=0, description="Minimum PSNR per block in dB (default 50)."
+    )
+    max_error: int | None = Field(None, strict=True, ge=0, description="Maximum |error| per value instead of a PSNR.")
     formats: str = Field("lvl5,lvl4,lvl3", description="Allowed formats, most compact tried first.")
-    lossless_boundary: bool = Field(False, description="Mesh-boundary edges decode exactly (every vertex).")
+    lossless_boundary: bool = Field(
+        False, strict=True, description="Mesh-boundary edges decode exactly (every vertex)."
+    )
     strategy: Literal["optimized", "reference"] = Field("optimized", description="Block encoder.")
-    mips: bool = Field(False, description="Add packed uncompressed mips (level 2, for triangles of level 4 and 5).")
+    mips: bool = Field(
+        False, strict=True, description="Add packed uncompressed mips (level 2, for triangles of level 4 and 5)."
+    )
 
     @field_validator("formats")
     @classmethod
@@ -148,7 +178,7 @@ class DmmParams(_Strict):
 
 
 class ValidateParams(_Strict):
-    strict: bool = True
+    strict: bool = Field(True, strict=True)
 
 
 _PARAMS: dict[str, type[_Strict]] = {"omm": OmmParams, "dmm-compress": DmmParams, "validate": ValidateParams}

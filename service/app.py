@@ -12,17 +12,21 @@ import logging
 import threading
 import time
 from collections.abc import AsyncIterator
+from typing import Any
 
 from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi_offline import FastAPIOffline
 
 from microbake import __version__
+from microbake.api.contract import SHA256_PATTERN
 from microbake.service.body_limit import JobBodyLimit
 from microbake.service.config import Settings
 from microbake.service.db import Database
 from microbake.service.deps import Services
 from microbake.service.guard import HostOriginGuard, host_check
 from microbake.service.metrics import ServiceMetrics
-from microbake.service.problems import install_handlers
+from microbake.service.problems import document_problems, install_handlers
 from microbake.service.queue import QUEUE, TASK_NAME, make_celery
 from microbake.service.reaper import reap
 from microbake.service.routes import artifacts, assets, health, jobs
@@ -36,6 +40,9 @@ DESCRIPTION = """Bakes ray-tracing micromaps. Upload assets (content-addressed b
 submit jobs (`omm`, `dmm-compress`, `validate`), poll them, download their artifacts.
 Every error is RFC 9457 `application/problem+json`. Writes need a bearer token with
 write scope, reads one with read or write scope (unless the server runs open on loopback)."""
+
+
+DOCS_ASSETS = "/docs/assets"
 
 
 def create_app(
@@ -109,12 +116,16 @@ def create_app(
         if thread:
             thread.join(timeout=5)
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc with their scripts and styles served from /docs/assets
+    # (the files fastapi-offline ships): the pages work with no network
+    app = FastAPIOffline(
         title="Microbake",
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
         servers=[{"url": "/"}],
+        static_url=DOCS_ASSETS,
+        swagger_ui_parameters={"validatorUrl": None},  # no badge from an online validator
     )
     app.state.services = Services(
         settings=settings,
@@ -136,8 +147,8 @@ def create_app(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
             allow_methods=["GET", "HEAD", "POST"],
-            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
-            expose_headers=["Location", "Retry-After"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "Range", "If-None-Match", "If-Range"],
+            expose_headers=["Location", "Retry-After", "ETag", "Content-Range", "Accept-Ranges", "Content-Disposition"],
         )
     app.add_middleware(
         HostOriginGuard,
@@ -146,6 +157,28 @@ def create_app(
     )  # added last: it runs first
     for r in (assets.router, jobs.router, artifacts.router, health.router):
         app.include_router(r)
+
+    def openapi() -> dict[str, Any]:
+        """The generated document with the problem bodies, auth answers and open routes as
+        the handlers make them (``document_problems``)."""
+        if app.openapi_schema is None:
+            doc = get_openapi(
+                title=app.title,
+                version=app.version,
+                openapi_version=app.openapi_version,
+                description=app.description,
+                routes=app.routes,
+                servers=app.servers,
+            )
+            for item in doc["paths"].values():  # the digest the routes check (422 otherwise)
+                for op in item.values():
+                    for param in op.get("parameters", []):
+                        if param["in"] == "path" and param["name"] == "sha256":
+                            param["schema"]["pattern"] = SHA256_PATTERN
+            app.openapi_schema = document_problems(doc, open_access=open_access)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
 
 

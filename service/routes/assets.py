@@ -8,7 +8,6 @@ from pathlib import Path, PurePosixPath
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
-from fastapi.responses import StreamingResponse
 
 from microbake.api.contract import media_type_for
 from microbake.api.models import Asset
@@ -17,7 +16,7 @@ from microbake.service.db import Asset as AssetRow
 from microbake.service.db import Database, utcnow
 from microbake.service.deps import DbDep, Services, ServicesDep, StoreDep
 from microbake.service.problems import ApiError
-from microbake.service.routes._blobs import blob_response, lookup
+from microbake.service.routes._blobs import DOWNLOAD_PARAMETERS, blob_response, download_responses, lookup
 from microbake.service.store import BlobStore, Spool, TooLarge, is_disk_full, spool
 
 router = APIRouter(prefix="/v1/assets", tags=["assets"])
@@ -324,15 +323,23 @@ def _lookup(db: Database, sha256: str) -> AssetRow:
     "/{sha256}",
     operation_id="download_asset",
     dependencies=[Depends(require("read"))],
-    response_class=StreamingResponse,
-    responses={200: {"content": {"application/octet-stream": {}}}, 404: {"description": "Unknown"}},
+    response_class=Response,
+    responses=download_responses("asset"),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
 )
-def download_asset(db: DbDep, store: StoreDep, sha256: str) -> StreamingResponse:
+def download_asset(request: Request, db: DbDep, store: StoreDep, sha256: str) -> Response:
     row = _lookup(db, sha256)
-    return blob_response(store, sha256, row.media_type, row.size, row.filename)
+    return blob_response(request, store, sha256, row.media_type, row.size, row.filename)
 
 
-@router.head("/{sha256}", operation_id="head_asset", dependencies=[Depends(require("read"))])
-def head_asset(db: DbDep, sha256: str) -> Response:
+@router.head(
+    "/{sha256}",
+    operation_id="head_asset",
+    dependencies=[Depends(require("read"))],
+    response_class=Response,
+    responses=download_responses("asset", head=True),
+    openapi_extra={"parameters": DOWNLOAD_PARAMETERS},
+)
+def head_asset(request: Request, db: DbDep, store: StoreDep, sha256: str) -> Response:
     row = _lookup(db, sha256)
-    return Response(media_type=row.media_type, headers={"Content-Length": str(row.size), "ETag": f'"{sha256}"'})
+    return blob_response(request, store, sha256, row.media_type, row.size, row.filename)

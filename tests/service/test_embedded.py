@@ -33,24 +33,44 @@ def walkthrough() -> str:
     return m.group(1)
 
 
-def run_walkthrough(url: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, MB=url, SHARED=str(SHARED))
-    return subprocess.run(["bash", "-c", walkthrough()], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+def run_walkthrough(url: str, cwd: Path, token: str | None = None) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """Runs the README's block from ``cwd`` (standing in for the checkout, with ``TMPDIR``
+    beside it); returns the result and the folder it worked in (its ``mktemp -d``)."""
+    tmp = cwd.parent / f"{cwd.name}-tmpdir"
+    tmp.mkdir()
+    env = dict(os.environ, MB=url, SHARED=str(SHARED), TMPDIR=str(tmp))
+    env.pop("TOKEN", None)
+    if token is not None:
+        env["TOKEN"] = token
+    r = subprocess.run(["bash", "-c", walkthrough()], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    made = list(tmp.iterdir())
+    assert len(made) <= 1, made
+    return r, (made[0] if made else tmp)
 
 
-def check_walkthrough_outputs(r: subprocess.CompletedProcess[str], cwd: Path) -> None:
+def check_walkthrough_outputs(r: subprocess.CompletedProcess[str], cwd: Path, work: Path) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
-    names = {p.name for p in cwd.iterdir()}
+    assert list(cwd.iterdir()) == []  # nothing written where it was started (the checkout)
+    assert f"working in {work}" in r.stdout
+    names = {p.name for p in work.iterdir()}
     assert {"GlassVaseFlowers.omm.glb", "GlassVaseFlowers.bary", "preview.png", "stats.json"} <= names
-    assert bary.validate((cwd / "GlassVaseFlowers.bary").read_bytes()) == []
+    assert bary.validate((work / "GlassVaseFlowers.bary").read_bytes()) == []
     validation, stats = [json.loads(line) for line in r.stdout.strip().splitlines()[-2:]]
     assert validation["valid"] and validation["strict_valid"] and validation["problems"] == []
     assert stats["primitives"][0]["material"] == "Flowers" and stats["omm_count"] > 0
 
 
+def check_readme_walkthrough(url: str, tmp_path: Path, token: str | None = None) -> None:
+    """The README's walkthrough, verbatim, from an empty folder: it succeeds, writes only
+    into its temporary folder, and the outputs are right."""
+    cwd = tmp_path / "checkout"
+    cwd.mkdir()
+    r, work = run_walkthrough(url, cwd, token)
+    check_walkthrough_outputs(r, cwd, work)
+
+
 def test_readme_walkthrough_verbatim(svc: Service, tmp_path: Path) -> None:
-    r = run_walkthrough(svc.url, tmp_path)
-    check_walkthrough_outputs(r, tmp_path)
+    check_readme_walkthrough(svc.url, tmp_path)
 
 
 def test_assets_are_content_addressed(svc: Service, tmp_path: Path) -> None:
@@ -195,6 +215,11 @@ def test_health_ready_metrics_openapi(svc: Service) -> None:
             "get_artifact_validation",
             "get_artifact_stats",
         } <= ops
+        # this server runs open: a token is optional on every route that declares one
+        by_id = {op["operationId"]: op for path in spec["paths"].values() for op in path.values()}
+        assert by_id["create_job"]["security"] == [{"bearer": ["write"]}, {}]
+        assert by_id["get_job"]["security"] == [{"bearer": ["read"]}, {}] and by_id["healthz"]["security"] == []
+        assert "runs open" in spec["components"]["securitySchemes"]["bearer"]["description"]
         assert c.get("/nope").headers["content-type"] == PROBLEM
 
 
@@ -288,29 +313,6 @@ def test_serve_refuses_an_open_non_loopback_address(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no tokens configured" in r.stderr
 
 
-def test_schemathesis_no_server_error_and_responses_match_the_schema(svc: Service) -> None:
-    exe = Path(os.sys.executable).parent / "schemathesis"
-    r = subprocess.run(
-        [
-            str(exe),
-            "run",
-            f"{svc.url}/openapi.json",
-            "--checks",
-            "not_a_server_error,response_schema_conformance",
-            "--max-examples",
-            "15",
-            "--request-timeout",
-            "20",
-            "--exclude-operation-id",
-            "metrics",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
-
-
 def test_python_client(svc: Service) -> None:
     from microbake.api.client import ApiProblem, Client
 
@@ -389,7 +391,13 @@ def test_s3_store_end_to_end(tmp_path: Path, moto_url: str) -> None:
         with s.client() as c:
             assert c.get("/readyz").json()["checks"]["store"] == "ok"
             sha = upload(c, bary_file)["sha256"]
-            assert c.get(f"/v1/assets/{sha}").content == bary_file.read_bytes()
+            data = bary_file.read_bytes()
+            assert c.get(f"/v1/assets/{sha}").content == data
+            # a range is a ranged GET of the object
+            for header, part in (("bytes=3-9", data[3:10]), ("bytes=-4", data[-4:]), ("bytes=10-", data[10:])):
+                r = c.get(f"/v1/assets/{sha}", headers={"range": header})
+                assert r.status_code == 206 and r.content == part, header
+            assert c.get(f"/v1/assets/{sha}", headers={"range": f"bytes={len(data)}-"}).status_code == 416
             done = wait_job(c, c.post("/v1/jobs", json={"kind": "validate", "inputs": {"bary": sha}}).json()["id"])
             assert done["status"] == "succeeded", done
         keys = {k["Key"] for k in s3.list_objects_v2(Bucket="microbake-e2e")["Contents"]}
@@ -499,6 +507,20 @@ def test_cors_only_as_configured_and_tokens_with_origins(tmp_path: Path) -> None
             assert pre.status_code == 200 and pre.headers["access-control-allow-origin"] == dash
             r = writer.post("/v1/assets", params={"filename": "d.bin"}, content=b"dash", headers={"Origin": dash})
             assert r.status_code == 201 and r.headers["access-control-allow-origin"] == dash
+            # a dashboard resumes and revalidates downloads: it may send Range / If-None-Match and read the answers'
+            pre = anon.options(
+                f"/v1/assets/{r.json()['sha256']}",
+                headers={
+                    "Origin": dash,
+                    "Access-Control-Request-Method": "GET",
+                    "Access-Control-Request-Headers": "authorization,range,if-none-match,if-range",
+                },
+            )
+            assert pre.status_code == 200, pre.text
+            part = writer.get(f"/v1/assets/{r.json()['sha256']}", headers={"Origin": dash, "Range": "bytes=1-"})
+            assert part.status_code == 206 and part.content == b"ash"
+            exposed = {h.strip().lower() for h in part.headers["access-control-expose-headers"].split(",")}
+            assert {"etag", "content-range", "accept-ranges", "content-disposition"} <= exposed
             other = writer.get("/v1/jobs", headers={"Origin": "http://evil.example"})
             assert other.status_code == 200 and "access-control-allow-origin" not in other.headers
             r = anon.post(

@@ -33,7 +33,11 @@ add_library(microbake_core STATIC
   src/dispc1_mesh.cpp
   src/pages.cpp
   src/omm_bake.cpp
+  src/omm_preview.cpp
 )
+# The preview's pixels are defined by double operations in a fixed order (omm_preview.h):
+# no fused multiply-add, whatever the target.
+set_source_files_properties(src/omm_preview.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_include_directories(microbake_core PUBLIC include)
 target_compile_options(microbake_core PRIVATE ${MICROBAKE_WARNINGS})
 set_target_properties(microbake_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -89,7 +93,7 @@ if(MICROBAKE_PYTHON)
       OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
   endif()
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_native NB_STATIC binding/module.cpp)
+  nanobind_add_module(_native NB_STATIC binding/module.cpp binding/preview.cpp)
   target_link_libraries(_native PRIVATE microbake_core)
   # nanobind's headers are not -Wshadow / -Wpedantic clean: the binding gets the basic set.
   target_compile_options(_native PRIVATE -Wall -Wextra $<$<BOOL:${MICROBAKE_WERROR}>:-Werror>)

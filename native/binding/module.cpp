@@ -266,7 +266,10 @@ std::vector<omm::Image> omm_images(const std::vector<Image2D>& images) {
 
 }  // namespace
 
+void bind_preview(nb::module_& m);  // binding/preview.cpp
+
 NB_MODULE(_native, m) {
+  bind_preview(m);
   m.doc() = "Microbake's C++ core (bird curve, .bary). Use microbake.bary / microbake.layout instead.";
   nb::exception<CanceledError>(m, "Canceled");
   m.attr("MAX_BARY_LEVEL") = mb::kMaxBaryLevel;

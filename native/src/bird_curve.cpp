@@ -126,21 +126,7 @@ MicroTriangle bird_triangle(uint32_t index, uint32_t level) {
 }
 
 uint32_t bird_triangle_at(float u, float v, uint32_t level) {
-  if (!(u >= 0.0f)) u = 0.0f;  // also catches NaN
-  if (!(v >= 0.0f)) v = 0.0f;
-  if (u + v > 1.0f) {
-    const float s = u + v;
-    u /= s;
-    v /= s;
-  }
-  const uint32_t n = 1u << level;
-  const float fu = u * float(n), fv = v * float(n);
-  int64_t iu = int64_t(fu), iv = int64_t(fv);
-  if (iu > int64_t(n) - 1) iu = int64_t(n) - 1;
-  if (iv > int64_t(n) - 1 - iu) iv = int64_t(n) - 1 - iu;
-  uint32_t upper = 0;
-  if (iu + iv <= int64_t(n) - 2 && (fu - float(iu)) + (fv - float(iv)) > 1.0f) upper = 1;
-  return bird_triangle_index({uint32_t(iu), uint32_t(iv), upper}, level);
+  return bird_triangle_index(grid_cell_at(u, v, level), level);
 }
 
 MicroVertex bird_vertex(uint32_t index, uint32_t level) {

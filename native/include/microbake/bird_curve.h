@@ -72,8 +72,10 @@ MicroTriangle bird_triangle(uint32_t index, uint32_t level);
 // The micro-triangle (bird index) that contains barycentric point (u, v) of the base
 // triangle (u weights U, v weights V). Points outside are clamped onto the triangle; points
 // on a shared edge go to the cell with the larger lattice coordinates (floor rule).
-// NaN maps to triangle 0.
+// NaN maps to triangle 0. grid_cell_at is the same point's cell (inline, for loops that
+// look cells up in tables of their own).
 uint32_t bird_triangle_at(float u, float v, uint32_t level);
+inline GridCell grid_cell_at(float u, float v, uint32_t level);
 
 // ---- vertex level and type (used by the DispC1 codec) ------------------------------------
 // Level of a micro-vertex: 0 for the corners, else L - trailing_zeros(u | v | w).
@@ -166,6 +168,24 @@ constexpr uint32_t umajor_vertex_index(uint32_t u, uint32_t v, uint32_t level) {
 constexpr uint32_t umajor_triangle_index(GridCell cell, uint32_t level) {
   const uint32_t n = 1u << level;
   return cell.u * 2 * n - cell.u * cell.u + 2 * cell.v + cell.upper;
+}
+
+inline GridCell grid_cell_at(float u, float v, uint32_t level) {
+  if (!(u >= 0.0f)) u = 0.0f;  // also catches NaN
+  if (!(v >= 0.0f)) v = 0.0f;
+  if (u + v > 1.0f) {
+    const float s = u + v;
+    u /= s;
+    v /= s;
+  }
+  const uint32_t n = 1u << level;
+  const float fu = u * float(n), fv = v * float(n);
+  int64_t iu = int64_t(fu), iv = int64_t(fv);
+  if (iu > int64_t(n) - 1) iu = int64_t(n) - 1;
+  if (iv > int64_t(n) - 1 - iu) iv = int64_t(n) - 1 - iu;
+  uint32_t upper = 0;
+  if (iu + iv <= int64_t(n) - 2 && (fu - float(iu)) + (fv - float(iv)) > 1.0f) upper = 1;
+  return {uint32_t(iu), uint32_t(iv), upper};
 }
 
 constexpr uint32_t bird_triangle_index(GridCell cell, uint32_t level) {

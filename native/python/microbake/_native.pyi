@@ -112,3 +112,23 @@ def omm_alpha_ranges(
 def grid_bird_triangles_at(
     u: npt.NDArray[np.float32], v: npt.NDArray[np.float32], level: int
 ) -> npt.NDArray[np.uint32]: ...
+
+# ---- OMM preview (binding/preview.cpp, omm_preview.h) ----
+MAX_PREVIEW_SIZE: int
+
+# per primitive: (vertex ids, 3 per triangle; uvs, 2 per vertex; OMM or special index per
+# triangle; 8-byte descriptor records; the packed array); size x size, 0 where no triangle
+# covers the pixel centre, else 1 + the state there
+def omm_render_preview(
+    primitives: list[
+        tuple[
+            npt.NDArray[np.uint32],
+            npt.NDArray[np.float32],
+            npt.NDArray[np.int32],
+            npt.NDArray[np.uint8],
+            npt.NDArray[np.uint8],
+        ]
+    ],
+    size: int,
+    threads: int,
+) -> npt.NDArray[np.uint8]: ...

@@ -520,43 +520,33 @@ def write_raw(asset: AssetBake, directory: str | os.PathLike[str]) -> list[Path]
     return out
 
 
-_COLOURS = np.array([[20, 20, 20, 255], [240, 240, 240, 255], [235, 120, 30, 255], [40, 130, 235, 255]], np.uint8)
+# RGBA per preview pixel value: nothing (transparent), T dark grey, O light grey, UT orange, UO blue
+_COLOURS = np.array(
+    [[0, 0, 0, 0], [20, 20, 20, 255], [240, 240, 240, 255], [235, 120, 30, 255], [40, 130, 235, 255]], np.uint8
+)
 
 
-def render_preview(asset: AssetBake, *, size: int = 1024) -> npt.NDArray[np.uint8]:
+def render_preview(asset: AssetBake, *, size: int = 1024, threads: int = 1) -> npt.NDArray[np.uint8]:
     """(size, size, 4) RGBA of the states over the UV square [0, 1)^2 (each triangle moved
     by whole tiles to its centroid's): T dark grey, O light grey, UT orange, UO blue, transparent
-    where no triangle is; row 0 is v = 0 (the texture's top row)."""
-    img = np.zeros((size, size, 4), np.uint8)  # transparent where no triangle is
-    for p in asset.primitives:
-        b = p.bake
-        uv = p.uvs.astype(np.float64)
-        for t, tri in enumerate(p.indices):
-            q = uv[tri]
-            if not np.all(np.isfinite(q)):
-                continue
-            q = q - np.floor(q.mean(axis=0))  # wrap into the unit square
-            px = q * size
-            x0, y0 = np.floor(px.min(axis=0)).astype(int)
-            x1, y1 = np.ceil(px.max(axis=0)).astype(int)
-            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size), min(y1, size)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            gx, gy = np.meshgrid(np.arange(x0, x1) + 0.5, np.arange(y0, y1) + 0.5)
-            e1, e2 = px[1] - px[0], px[2] - px[0]
-            det = e1[0] * e2[1] - e1[1] * e2[0]
-            if det == 0:
-                continue
-            rx, ry = gx - px[0, 0], gy - px[0, 1]
-            bu = (rx * e2[1] - ry * e2[0]) / det
-            bv = (e1[0] * ry - e1[1] * rx) / det
-            inside = (bu >= 0) & (bv >= 0) & (bu + bv <= 1)
-            if not inside.any():
-                continue
-            level = int(b.levels[t])
-            cells = np.asarray(
-                _native.grid_bird_triangles_at(bu[inside].astype(np.float32), bv[inside].astype(np.float32), level)
-            )
-            states = b.states(t)[cells]
-            img[gy[inside].astype(int), gx[inside].astype(int)] = _COLOURS[states]
-    return img
+    where no triangle is; row 0 is v = 0 (the texture's top row). Each pixel shows the
+    micro-triangle under its centre; where triangles overlap, the later one (primitives in
+    order) is shown. Rasterised natively (``microbake/omm_preview.h`` states the rule); the
+    image does not depend on ``threads``."""
+    if not 1 <= size <= _native.MAX_PREVIEW_SIZE:
+        raise omm.OmmError(f"preview size must be 1..{_native.MAX_PREVIEW_SIZE}, not {size}")
+    prims = [
+        (
+            np.ascontiguousarray(p.indices, np.uint32).reshape(-1),
+            np.ascontiguousarray(p.uvs, np.float32).reshape(-1),
+            np.ascontiguousarray(p.bake.indices, np.int32),
+            np.frombuffer(p.bake.descriptor_bytes(), np.uint8),
+            np.frombuffer(p.bake.array, np.uint8),
+        )
+        for p in asset.primitives
+    ]
+    raster = _native.omm_render_preview(prims, size, threads)
+    # one uint32 per RGBA pixel: a table lookup (np.take) is the fast path for the colours
+    rgba = np.take(_COLOURS.view(np.uint32).reshape(-1), raster)
+    out: npt.NDArray[np.uint8] = rgba.view(np.uint8).reshape(size, size, 4)
+    return out

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from microbake import __version__, bary, dmm, images, omm, omm_assets
+from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
 from microbake.cancel import CancelToken
 from microbake.errors import InputError, LimitExceeded
 
@@ -228,26 +228,27 @@ def _omm(
     stats["source"] = name
     stats["warnings"] = [local(w) for w in stats["warnings"]]
     outputs = []
+    glb_validation = None
+    if asset.kind == "gltf":
+        glb = asset.to_gltf().to_glb()
+        glb_validation = gltf.check(glb)  # what the file holds, read back: it can fail
+        outputs.append(Output(f"{stem}.omm.glb", glb, "model/gltf-binary", stats, glb_validation))
     if asset.has_omms:
         bary_bytes = asset.to_bary()
-        validation = _validation(bary_bytes)
-        outputs.append(Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, validation))
+        bary_validation = _validation(bary_bytes)
+        outputs.append(Output(f"{stem}.bary", bary_bytes, "model/vnd.bary", stats, bary_validation))
+        validation = {**bary_validation, "glb": glb_validation}
+        if glb_validation is not None and not glb_validation["valid"]:
+            validation["valid"] = validation["strict_valid"] = False
     else:  # a .bary without triangles is invalid: the index buffers are the whole answer
         where = "the .omm.glb carries the special indices" if asset.kind == "gltf" else "see stats.json"
         stats["warnings"] = [*stats["warnings"], f"no .bary written: {omm.NOTHING_TO_STORE}; {where}"]
-        validation = {"valid": True, "strict_valid": True, "problems": [], "bary": None}
-    if asset.kind == "gltf":
-        glb = asset.to_gltf().to_glb()
-        outputs.insert(
-            0,
-            Output(
-                f"{stem}.omm.glb",
-                glb,
-                "model/gltf-binary",
-                stats,
-                {"valid": True, "extension": omm_assets.EXTENSION, "micromaps": len(asset.primitives)},
-            ),
-        )
+        if glb_validation is not None:
+            ok = glb_validation["valid"]
+            validation = {"valid": ok, "strict_valid": ok, "problems": glb_validation["problems"], "bary": None}
+            validation["glb"] = glb_validation
+        else:  # an OBJ whose triangles are all uniform: no micromap file to check
+            validation = {"valid": None, "strict_valid": None, "problems": [], "bary": None, "glb": None}
     preview_path = work / "preview.png"
     images.save_png(preview_path, omm_assets.render_preview(asset, size=512))
     outputs.append(Output("preview.png", preview_path.read_bytes(), "image/png"))

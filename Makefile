@@ -13,7 +13,8 @@ WERROR := $(if $(CI),ON,OFF)
 BUILD_PACKAGES := cmake g++ make ninja-build
 TEST_PACKAGES := clang-14 libclang-rt-14-dev redis-server curl
 
-.PHONY: run test lint lint-types format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps
+.PHONY: run test lint lint-types format fuzz fuzz-mutations native-tools clean system-deps system-test-deps python-deps \
+  node-deps
 
 # The service in its embedded default: API + supervised worker, SQLite, blobs and a
 # filesystem broker under ./microbake-data. HOST / PORT / DATA_DIR override.
@@ -23,7 +24,7 @@ DATA_DIR ?= ./microbake-data
 run: python-deps
 	$(BIN)/microbake serve --host $(HOST) --port $(PORT) --data-dir $(DATA_DIR)
 
-test: python-deps system-test-deps lint
+test: python-deps system-test-deps node-deps lint
 	MICROBAKE_WERROR=$(WERROR) $(BIN)/python -m pytest
 
 lint: python-deps
@@ -73,6 +74,17 @@ system-test-deps: system-deps
 	@missing=""; for p in $(TEST_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then echo "installing Debian packages:$$missing"; \
 	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; fi
+
+# Khronos glTF-Validator for the tests (tests/gltf_validator.py runs it under Node): npm ci
+# from the committed lock file into tools/gltf-validator/node_modules, only when that is
+# missing or older than the lock (so the tests need no network once it is installed).
+GLTF_VALIDATOR := tools/gltf-validator
+node-deps: $(GLTF_VALIDATOR)/node_modules/.installed
+$(GLTF_VALIDATOR)/node_modules/.installed: $(GLTF_VALIDATOR)/package.json $(GLTF_VALIDATOR)/package-lock.json
+	@if ! command -v node >/dev/null || ! command -v npm >/dev/null; then echo "installing Debian packages: nodejs npm"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq nodejs npm; fi
+	cd $(GLTF_VALIDATOR) && npm ci --no-audit --no-fund --ignore-scripts --loglevel=error
+	touch $@
 
 # The editable install rebuilds the extension when native/ changed since the last build.
 python-deps: system-deps $(VENV)/.installed

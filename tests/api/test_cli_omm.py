@@ -12,6 +12,7 @@ import pytest
 
 from microbake import bary, gltf
 
+from .. import gltf_validator
 from ..dmm_fixtures import displacement_bary
 from ..native.gltf_check import check, check_glb_container
 from .test_cli import EXE, run
@@ -56,6 +57,16 @@ def test_bake_glb_with_every_side_output(tmp_path: Path) -> None:
     desc = (tmp_path / "raw" / "000_mesh0_prim0.descriptors.bin").read_bytes()
     assert len(desc) == 8 * p["omm_count"]
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("args", [["--level", "4"], ["--auto", "--max-level", "5", "--format", "2"]])
+def test_glb_and_gltf_outputs_pass_glTF_Validator(tmp_path: Path, args: list[str]) -> None:
+    outputs = [tmp_path / "glb" / "flowers.glb", tmp_path / "gltf" / "flowers.gltf"]
+    for out in outputs:
+        r = run("omm", "bake", str(GVF), *args, "-o", str(out))
+        assert r.returncode == 0, r.stderr
+        assert gltf.check(out.read_bytes(), base=out.parent)["valid"]
+    gltf_validator.assert_valid(*outputs)
 
 
 def test_bake_bary_validates_and_json(tmp_path: Path) -> None:

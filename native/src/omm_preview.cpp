@@ -1,7 +1,8 @@
 // The OMM preview rasteriser (omm_preview.h): the image in bands of rows, each band drawing
 // every triangle that reaches it, last triangle first, into the pixels still empty: so each
 // pixel shows the last triangle (in order) that covers it, and its state is looked up once.
-// A pixel belongs to one band, so the image is the same on every thread count.
+// Triangles hidden under a later one with the same UVs are skipped. A pixel belongs to one
+// band, so the image is the same on every thread count.
 #include "microbake/omm_preview.h"
 
 #include <algorithm>
@@ -68,8 +69,6 @@ constexpr double kSpanLimit = double(1 << 24);
 constexpr double kSpanMargin = 1.0 / 1024;
 // Levels up to this one look bird indices up in a table (4^level entries) built per call.
 constexpr uint32_t kTableLevel = 6;
-// Pixels of one row computed at a time (the exact barycentrics of a span, then the states).
-constexpr int32_t kChunk = 64;
 
 int32_t clamp_edge(double v, int32_t size) {
   if (!(v > 0.0)) return 0;
@@ -152,7 +151,7 @@ SetUp set_up(const PreviewPrimitive& p, uint32_t t, uint32_t size, const Tables&
 
 // The columns [first, last) of row y whose centres can be inside: those within kSpanMargin
 // of the triangle's x-range over the strip of half-height kSpanMargin around the centre line
-// (corners in the strip, edges crossing its two lines). Only a speed-up: every centre it
+// (the union of its edges' x-ranges within the strip). Only a speed-up: every centre it
 // leaves out is at least kSpanMargin from the triangle, and the exact test decides the rest.
 void columns(const SetUp& s, int32_t y, int32_t& first, int32_t& last) {
   first = s.x0, last = s.x1;
@@ -160,13 +159,14 @@ void columns(const SetUp& s, int32_t y, int32_t& first, int32_t& last) {
   const double top = double(y) + 0.5 - kSpanMargin, bottom = double(y) + 0.5 + kSpanMargin;
   double lo = INFINITY, hi = -INFINITY;
   for (int c = 0; c < 3; ++c) {
-    const double ax = s.cx[c], ay = s.cy[c], by = s.cy[(c + 1) % 3];
-    if (ay >= top && ay <= bottom) lo = std::min(lo, ax), hi = std::max(hi, ax);
-    for (const double line : {top, bottom})
-      if ((ay < line && by > line) || (ay > line && by < line)) {
-        const double x = ax + (line - ay) * s.slope[c];
-        lo = std::min(lo, x), hi = std::max(hi, x);
-      }
+    const int d = c == 2 ? 0 : c + 1;
+    const double ya = std::min(s.cy[c], s.cy[d]), yb = std::max(s.cy[c], s.cy[d]);
+    const double a = std::max(top, ya), b = std::min(bottom, yb);
+    if (!(a <= b)) continue;  // the edge misses the strip
+    // x at the ends of the edge's part in the strip (a horizontal edge: both its ends)
+    const double xa = ya == yb ? s.cx[c] : s.cx[c] + (a - s.cy[c]) * s.slope[c];
+    const double xb = ya == yb ? s.cx[d] : s.cx[c] + (b - s.cy[c]) * s.slope[c];
+    lo = std::min({lo, xa, xb}), hi = std::max({hi, xa, xb});
   }
   if (!(lo <= hi)) {
     last = first;  // the strip misses the triangle
@@ -181,35 +181,81 @@ void columns(const SetUp& s, int32_t y, int32_t& first, int32_t& last) {
 
 void draw(const SetUp& s, int32_t row_begin, int32_t row_end, uint32_t size, uint8_t* pixels) {
   const int32_t y_begin = std::max(s.y0, row_begin), y_end = std::min(s.y1, row_end);
-  double us[kChunk], vs[kChunk];
   for (int32_t y = y_begin; y < y_end; ++y) {
     const double ry = (double(y) + 0.5) - s.p0y;
     uint8_t* row = pixels + uint64_t(y) * size;
     int32_t first, last;
     columns(s, y, first, last);
-    for (int32_t x0 = first; x0 < last; x0 += kChunk) {
-      const int32_t n = std::min(kChunk, last - x0);
-      // the barycentrics of omm_preview.h, operation for operation (a loop without
-      // branches, which the compiler turns into vector divisions: the same rounding)
-      for (int32_t k = 0; k < n; ++k) {
-        const double rx = (double(x0 + k) + 0.5) - s.p0x;
-        us[k] = (rx * s.e2y - ry * s.e2x) / s.det;
-        vs[k] = (s.e1x * ry - s.e1y * rx) / s.det;
+    for (int32_t x = first; x < last; ++x) {
+      if (row[x]) continue;  // drawn: a later triangle covers it
+      // the barycentrics of omm_preview.h, operation for operation
+      const double rx = (double(x) + 0.5) - s.p0x;
+      const double u = (rx * s.e2y - ry * s.e2x) / s.det;
+      if (!(u >= 0.0)) continue;
+      const double v = (s.e1x * ry - s.e1y * rx) / s.det;
+      if (!(v >= 0.0 && u + v <= 1.0)) continue;
+      uint32_t state = s.state;
+      if (s.block) {
+        const GridCell cell = grid_cell_at(float(u), float(v), s.level);  // bird_triangle_at's cell
+        const uint32_t i = s.table ? s.table[umajor_triangle_index(cell, s.level)] : bird_triangle_index(cell, s.level);
+        state = s.format == 1 ? (s.block[i >> 3] >> (i & 7)) & 1u : (s.block[i >> 2] >> (2 * (i & 3))) & 3u;
       }
-      for (int32_t k = 0; k < n; ++k) {
-        const double u = us[k], v = vs[k];
-        if (row[x0 + k] || !(u >= 0.0 && v >= 0.0 && u + v <= 1.0)) continue;  // drawn: a later triangle
-        uint32_t state = s.state;
-        if (s.block) {
-          const GridCell cell = grid_cell_at(float(u), float(v), s.level);  // bird_triangle_at's cell
-          const uint32_t i =
-              s.table ? s.table[umajor_triangle_index(cell, s.level)] : bird_triangle_index(cell, s.level);
-          state = s.format == 1 ? (s.block[i >> 3] >> (i & 7)) & 1u : (s.block[i >> 2] >> (2 * (i & 3))) & 3u;
+      row[x] = uint8_t(1 + state);
+    }
+  }
+}
+
+// The UVs of triangle t of p, corner by corner, as bits (equal keys: the same pixels).
+struct UvKey {
+  uint32_t bits[6];
+  bool operator==(const UvKey&) const = default;
+};
+
+UvKey uv_key(const PreviewPrimitive& p, uint32_t t) {
+  UvKey key;
+  for (int c = 0; c < 3; ++c) std::memcpy(&key.bits[2 * c], p.uvs + 2 * uint64_t(p.indices[3 * uint64_t(t) + c]), 8);
+  return key;
+}
+
+// Per triangle (primitives back to back), 1 when a later triangle has the same UVs corner for
+// corner: it covers exactly the same pixels (the same operations on the same numbers) and is
+// drawn over it, so the earlier one cannot show. Meshes repeat UV triangles (instanced
+// leaves: GlassVaseFlowers has 3818 triangles over 1698 distinct ones). Empty (nothing
+// skipped) above kMaxDedup triangles, where the table would outgrow its use.
+constexpr uint64_t kMaxDedup = uint64_t(1) << 22;
+
+std::vector<uint8_t> hidden_duplicates(const PreviewPrimitive* primitives, uint32_t count, uint64_t total) {
+  std::vector<uint8_t> hidden;
+  if (total == 0 || total > kMaxDedup) return hidden;
+  hidden.assign(total, 0);
+  uint64_t slots = 1;
+  while (slots < 2 * total) slots *= 2;
+  struct Slot {
+    uint32_t primitive, triangle;  // primitive == UINT32_MAX: empty
+  };
+  std::vector<Slot> table(slots, Slot{UINT32_MAX, 0});
+  uint64_t first = total;
+  for (uint32_t k = count; k-- > 0;) {  // last triangle first: the one that shows is met first
+    const PreviewPrimitive& p = primitives[k];
+    first -= p.triangle_count;
+    for (uint32_t t = p.triangle_count; t-- > 0;) {
+      const UvKey key = uv_key(p, t);
+      uint64_t h = 0x9E3779B97F4A7C15ull;
+      for (const uint32_t b : key.bits) h = (h ^ b) * 0xFF51AFD7ED558CCDull;
+      for (uint64_t i = (h ^ (h >> 29)) & (slots - 1);; i = (i + 1) & (slots - 1)) {
+        Slot& slot = table[i];
+        if (slot.primitive == UINT32_MAX) {
+          slot = {k, t};
+          break;
         }
-        row[x0 + k] = uint8_t(1 + state);
+        if (uv_key(primitives[slot.primitive], slot.triangle) == key) {
+          hidden[first + t] = 1;
+          break;
+        }
       }
     }
   }
+  return hidden;
 }
 
 }  // namespace
@@ -226,6 +272,7 @@ PreviewStatus render_preview(const PreviewPrimitive* primitives, uint32_t primit
   }
   std::memset(pixels, 0, uint64_t(size) * size);
   const Tables tables = bird_tables(primitives, primitive_count);
+  const std::vector<uint8_t> hidden = hidden_duplicates(primitives, primitive_count, total);
   detail::Workers workers(options.threads);
   // Bands of rows, a few per thread so that a crowded band does not hold the others up.
   // Each band sets every triangle up again (a few ns, against a per-triangle scratch that
@@ -236,11 +283,15 @@ PreviewStatus render_preview(const PreviewPrimitive* primitives, uint32_t primit
       [&](uint32_t b) {
         const int32_t row_begin = int32_t(uint64_t(size) * b / bands);
         const int32_t row_end = int32_t(uint64_t(size) * (b + 1) / bands);
-        for (uint32_t k = primitive_count; k-- > 0;)
+        uint64_t first = total;
+        for (uint32_t k = primitive_count; k-- > 0;) {
+          first -= primitives[k].triangle_count;
           for (uint32_t t = primitives[k].triangle_count; t-- > 0;) {
+            if (!hidden.empty() && hidden[first + t]) continue;
             const SetUp s = set_up(primitives[k], t, size, tables);
             if (s.x0 < s.x1 && s.y1 > row_begin && s.y0 < row_end) draw(s, row_begin, row_end, size, pixels);
           }
+        }
       },
       1, 1);
   return PreviewStatus::Ok;

@@ -250,10 +250,10 @@ def _omm(
         else:  # an OBJ whose triangles are all uniform: no micromap file to check
             validation = {"valid": None, "strict_valid": None, "problems": [], "bary": None, "glb": None}
     preview_path = work / "preview.png"
-    images.save_png(preview_path, omm_assets.render_preview(asset, size=512))
+    images.save_png(preview_path, omm_assets.render_preview(asset, size=512, threads=params.get("_threads", 1)))
     outputs.append(Output("preview.png", preview_path.read_bytes(), "image/png"))
     outputs.append(Output("stats.json", json.dumps(stats, indent=2).encode(), "application/json"))
-    mt = sum(p.bake.stats()["micro_triangles"] for p in asset.primitives)
+    mt = sum(sum(p.bake.state_counts) for p in asset.primitives)  # stats()'s micro_triangles
     return Result(outputs, stats, validation, micro_triangles=mt, bake_seconds=bake_seconds)
 
 

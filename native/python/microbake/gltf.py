@@ -630,7 +630,7 @@ _TRIANGLES = 4
 class _Checker:
     """One run of :func:`check`: the problems found so far and the document's parts."""
 
-    def __init__(self, js: dict[str, Any], buffers: list[bytes | None]) -> None:
+    def __init__(self, js: dict[str, Any], buffers: list[bytes | memoryview | None]) -> None:
         self.js = js
         self.buffers = buffers
         self.problems: list[dict[str, str]] = []
@@ -818,12 +818,14 @@ class _Checker:
             return []
         return [self.micromap(m, f"{where}/micromaps/{i}") for i, m in enumerate(maps)]
 
-    def view_bytes(self, index: int) -> bytes | None:
+    def view_bytes(self, index: int) -> bytes | memoryview | None:
         if index in self.bad_views:
             return None
         view = self.items("bufferViews")[index]
         b = view.get("buffer")
         data = self.buffers[b] if _int(b) and 0 <= b < len(self.buffers) else None
+        if isinstance(data, bytes):
+            data = memoryview(data)
         off, n = view.get("byteOffset", 0), view.get("byteLength")
         if data is None or not _int(off) or not _int(n) or off < 0 or off + n > len(data):
             return None
@@ -933,7 +935,7 @@ class _Checker:
             self.problem("MICROMAP_INDICES", where, f"index {top} + base {base} names no record (there are {records})")
 
 
-def _glb_chunks(data: bytes, problem: Any) -> tuple[bytes, bytes | None] | None:
+def _glb_chunks(data: bytes, problem: Any) -> tuple[bytes, memoryview | None] | None:
     """(JSON chunk, BIN chunk or None) of a GLB; None (and problems) when the container is broken."""
     if len(data) < 20:
         problem("GLB_HEADER", "", f"{len(data)} bytes: shorter than a GLB header and its first chunk")
@@ -946,7 +948,8 @@ def _glb_chunks(data: bytes, problem: Any) -> tuple[bytes, bytes | None] | None:
     if jtype != _JSON_CHUNK or jlen % 4 or 20 + jlen > length:
         problem("GLB_CHUNK", "", f"the first chunk must be JSON, 4-byte aligned, inside the file ({jtype:#x}, {jlen})")
         return None
-    js, pos, bin_ = data[20 : 20 + jlen], 20 + jlen, None
+    view = memoryview(data)  # slices without copies
+    js, pos, bin_ = bytes(view[20 : 20 + jlen]), 20 + jlen, None
     if pos < length:
         if pos + 8 > length:
             problem("GLB_CHUNK", "", "bytes after the JSON chunk that are not a chunk")
@@ -957,7 +960,7 @@ def _glb_chunks(data: bytes, problem: Any) -> tuple[bytes, bytes | None] | None:
                 "GLB_CHUNK", "", f"the second chunk must be BIN, 4-byte aligned, ending the file ({btype:#x}, {blen})"
             )
             return None
-        bin_ = data[pos + 8 : pos + 8 + blen]
+        bin_ = view[pos + 8 : pos + 8 + blen]
     return js, bin_
 
 
@@ -1016,7 +1019,7 @@ def check(data: bytes, *, base: Path | None = None) -> dict[str, Any]:
     if not isinstance(asset, dict) or asset.get("version") != "2.0":
         problem("ASSET", "/asset", 'asset.version must be "2.0"')
         return report(None)
-    buffers: list[bytes | None] = []
+    buffers: list[bytes | memoryview | None] = []
     for i, b in enumerate(_Checker(js, []).items("buffers")):
         uri = b.get("uri") if isinstance(b, dict) else None
         if uri is None:

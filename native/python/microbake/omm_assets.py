@@ -540,7 +540,7 @@ def render_preview(asset: AssetBake, *, size: int = 1024, threads: int = 1) -> n
             np.ascontiguousarray(p.indices, np.uint32).reshape(-1),
             np.ascontiguousarray(p.uvs, np.float32).reshape(-1),
             np.ascontiguousarray(p.bake.indices, np.int32),
-            np.frombuffer(p.bake.descriptor_bytes(), np.uint8),
+            np.ascontiguousarray(p.bake.descriptors).view(np.uint8).reshape(-1),
             np.frombuffer(p.bake.array, np.uint8),
         )
         for p in asset.primitives

@@ -196,6 +196,8 @@ def random_case(rng: np.random.Generator, fmt: int, triangles: int):
     uvs[3:6] = uvs[0:3] + np.float32(0.05)  # an overlap
     uvs[8] = uvs[7]  # a degenerate triangle (two equal corners)
     uvs[10, 1] = np.nan
+    if triangles > 4:
+        uvs[12:15] = uvs[0:3]  # the same UV triangle again, later: it hides the first one entirely
     indices = np.arange(3 * triangles).reshape(-1, 3)
     states = [0, 1] if fmt == 1 else [0, 1, 2, 3]
     blocks = []
@@ -213,6 +215,7 @@ def random_case(rng: np.random.Generator, fmt: int, triangles: int):
 def test_an_independent_slow_rasteriser_on_small_cases(seed, fmt):
     rng = np.random.default_rng(100 + seed)
     prims = [random_case(rng, fmt, 6), random_case(rng, fmt, 4)]  # two primitives: the second on top
+    prims[1][1][9:12] = prims[0][1][3:6]  # a triangle of the first primitive again in the second
     size = int(rng.integers(9, 24))
     want = slow_preview(prims, size)
     assert (want > 0).sum() > 10  # the case draws something

@@ -92,9 +92,11 @@ def test_asset_modules_public_api() -> None:
     assert set(gltf.__all__) == {
         "COMPONENT_DTYPES",
         "MAX_BYTES",
+        "OMM_EXTENSION",
         "Document",
         "GltfError",
         "atomic_write",
+        "check",
         "load",
         "load_bytes",
         "resolve_uri",

@@ -37,6 +37,7 @@ from microbake.errors import InputError, LimitExceeded
 __all__ = [
     "COMPONENT_DTYPES",
     "MAX_BYTES",
+    "OMM_EXTENSION",
     "Document",
     "GltfError",
     "atomic_write",

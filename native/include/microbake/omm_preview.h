@@ -9,16 +9,17 @@
 //
 // The rule, pixel by pixel (row 0 is v = 0, the texture's top row):
 // - A triangle's UVs are moved by whole tiles so that the floor of their centroid is 0
-//   (a triangle of the tile [k, k+1)^2 lands in [0, 1)^2); pixel (x, y) covers
-//   [x, x+1) x [y, y+1) of the UVs times `size`, and its centre is (x + 0.5, y + 0.5).
+//   (tile = floor((u0 + u1 + u2) / 3), likewise for v, in double; corner p = (uv - tile) *
+//   size): a triangle of the tile [k, k+1)^2 lands in [0, 1)^2. Pixel (x, y) covers
+//   [x, x+1) x [y, y+1) of p, and its centre is (x + 0.5, y + 0.5).
 // - The centre is inside when its barycentrics (u weights corner 1, v corner 2, computed
 //   in double from the corner differences, as below) are u >= 0, v >= 0, u + v <= 1:
 //   edges and corners count, so neighbours share the pixels on their common edge and the
 //   later one wins. Degenerate triangles (zero determinant) and triangles with a NaN/Inf
 //   UV cover nothing.
 // - The micro-triangle is bird_triangle_at(float(u), float(v), level) of the triangle's
-//   block (bird_curve.h); triangles are drawn in order, primitives in order, so a later
-//   triangle overwrites an earlier one where they overlap.
+//   block (bird_curve.h). A pixel shows the last triangle that covers it, primitives in
+//   order and triangles in order within each.
 // Barycentrics: e1 = p1 - p0, e2 = p2 - p0, det = e1.x e2.y - e1.y e2.x, r = c - p0,
 // u = (r.x e2.y - r.y e2.x) / det, v = (e1.x r.y - e1.y r.x) / det (each a correctly
 // rounded double operation in that order, so the image is the same on every machine).

@@ -32,7 +32,7 @@ lint: python-deps
 	$(BIN)/ruff format --check api service worker native/python tests bench
 	$(MAKE) -s lint-types
 	$(BIN)/clang-format --dry-run --Werror native/include/microbake/*.h native/src/*.cpp native/src/*.h \
-	  native/binding/*.cpp native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
+	  native/binding/*.cpp native/binding/*.h native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
 
 # mypy on the package as installed: links that mirror the wheel.packages mapping.
 lint-types: python-deps
@@ -46,7 +46,7 @@ lint-types: python-deps
 format: python-deps
 	$(BIN)/ruff format api service worker native/python tests bench
 	$(BIN)/ruff check --fix api service worker native/python tests bench
-	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/src/*.h native/binding/*.cpp \
+	$(BIN)/clang-format -i native/include/microbake/*.h native/src/*.cpp native/src/*.h native/binding/*.cpp native/binding/*.h \
 	  native/tools/*.cpp native/fuzz/*.cpp bench/native/*.cpp
 
 # 10^6 random byte mutations of the valid vectors through the sanitizer build (not in CI).
@@ -88,9 +88,14 @@ $(GLTF_VALIDATOR)/node_modules/.installed: $(GLTF_VALIDATOR)/package.json $(GLTF
 
 # The editable install rebuilds the extension when native/ changed since the last build.
 python-deps: system-deps $(VENV)/.installed
-# (Python files too: the editable install maps the files it saw, so a new module needs it.)
-$(VENV)/.installed: pyproject.toml $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null) \
-  $(shell find api service worker native/python -name '*.py' -o -name '*.pyi' 2>/dev/null)
+# The editable install maps the Python files it saw: a new or removed module needs a
+# reinstall, an edited one does not. So the install depends on the list of Python files
+# (rewritten only when it changes), not on their contents.
+PY_FILES := build/python-files.txt
+$(shell mkdir -p build && find api service worker native/python \( -name '*.py' -o -name '*.pyi' \) | LC_ALL=C sort \
+  > $(PY_FILES).new && (cmp -s $(PY_FILES).new $(PY_FILES) || mv $(PY_FILES).new $(PY_FILES)); rm -f $(PY_FILES).new)
+$(VENV)/.installed: pyproject.toml $(PY_FILES) \
+  $(shell find native -name '*.cpp' -o -name '*.h' -o -name CMakeLists.txt 2>/dev/null)
 	[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.4"

@@ -20,38 +20,17 @@ from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from microbake import __version__, bary, dmm, gltf, images, omm, omm_assets
+from pydantic import ValidationError
+
+from microbake import bary, dmm, gltf, images, omm, omm_assets
+from microbake.api.models import OmmParams
 from microbake.cancel import CancelToken
 from microbake.errors import InputError, LimitExceeded
+from microbake.service.config import Settings, default
 
-__all__ = ["BAKER_VERSION", "InputLimits", "JobInputError", "Output", "Result", "media_type_for", "run_pipeline"]
-
-# Part of every cache key: a new baker or codec version never reuses old results.
-BAKER_VERSION = f"microbake-{__version__}-omm2-dispc1"  # omm2: exact ties, no empty .bary
+__all__ = ["InputLimits", "JobInputError", "Output", "Result", "run_pipeline"]
 
 Progress = Callable[[float, str], None]
-
-_MEDIA = {
-    ".glb": "model/gltf-binary",
-    ".gltf": "model/gltf+json",
-    ".bin": "application/octet-stream",
-    ".obj": "model/obj",
-    ".bary": "model/vnd.bary",
-    ".png": "image/png",
-    ".jpg": "image/jpeg",
-    ".jpeg": "image/jpeg",
-    ".tga": "image/x-tga",
-    ".tif": "image/tiff",
-    ".tiff": "image/tiff",
-    ".exr": "image/x-exr",
-    ".dds": "image/vnd-ms.dds",
-    ".zip": "application/zip",
-    ".json": "application/json",
-}
-
-
-def media_type_for(filename: str) -> str:
-    return _MEDIA.get(PurePosixPath(filename).suffix.lower(), "application/octet-stream")
 
 
 class JobInputError(InputError):
@@ -61,12 +40,16 @@ class JobInputError(InputError):
 @dataclasses.dataclass(frozen=True)
 class InputLimits:
     """How large an input may get once unpacked or decoded; each is checked before the
-    allocation it bounds. The defaults are the settings' (service/config.py)."""
+    allocation it bounds. The defaults are the settings' (one source: service/config.py)."""
 
-    max_unpacked_bytes: int = 1 << 31  # a zip's members together; a glTF and the files it reads
-    max_zip_members: int = 10_000
-    max_image_pixels: int = images.MAX_PIXELS  # per texture, from its header
-    max_triangles: int = omm_assets.MAX_TRIANGLES
+    max_unpacked_bytes: int = default("max_unpacked_bytes")  # a zip's members together; a glTF and its files
+    max_zip_members: int = default("max_zip_members")
+    max_image_pixels: int = default("max_image_pixels")  # per texture, from its header
+    max_triangles: int = default("max_triangles")
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> InputLimits:
+        return cls(**{f.name: getattr(settings, f.name) for f in dataclasses.fields(cls)})
 
     def exceeded(self, e: LimitExceeded) -> JobInputError:
         """The library's message, plus the setting that raises the limit."""
@@ -150,6 +133,15 @@ def _input_names(text: str, work: Path, files: dict[Path, str]) -> str:
     return text
 
 
+def _omm_params(params: dict[str, Any]) -> OmmParams:
+    """The job's params as the model spells them (the worker's own, ``_threads``, aside):
+    every option reaches the baker by its name there."""
+    try:
+        return OmmParams.model_validate({k: v for k, v in params.items() if not k.startswith("_")})
+    except ValidationError as e:
+        raise JobInputError(f"params: {e.errors()[0]['loc']}: {e.errors()[0]['msg']}") from None
+
+
 def _omm(
     files: dict[str, Path],
     names: dict[str, str],
@@ -194,21 +186,7 @@ def _omm(
         asset = omm_assets.bake_asset(
             path,
             texture=texture,
-            level=params["level"],
-            auto=params["auto"],
-            texels_per_microtri=params["texels_per_microtri"],
-            max_level=params["max_level"],
-            format=params["format"],
-            cutoff=params["cutoff"],
-            compare=params["compare"],
-            filter=params["filter"],
-            address=params["address"],
-            promotion=params["promotion"],
-            include_blend=params["include_blend"],
-            mips=params["mips"],
-            max_array_bytes=params["max_array_bytes"],
-            special_indices=params["special_indices"],
-            dedup=params["dedup"],
+            **_omm_params(params).model_dump(),
             threads=params.get("_threads", 1),
             progress=lambda done, total, what: progress(0.1 + 0.7 * done / max(total, 1), f"baking {what}"),
             max_pixels=limits.max_image_pixels,

@@ -11,6 +11,7 @@
 #include <tuple>
 #include <vector>
 
+#include "bindings.h"
 #include "microbake/omm_preview.h"
 
 namespace nb = nanobind;
@@ -62,7 +63,7 @@ nb::ndarray<nb::numpy, uint8_t> render(const std::vector<Primitive>& primitives,
 
 }  // namespace
 
-void bind_preview(nb::module_& m) {
+void microbake::binding::bind_preview(nb::module_& m) {
   m.attr("MAX_PREVIEW_SIZE") = omm::kMaxPreviewSize;
   m.def("omm_render_preview", &render, "primitives"_a, "size"_a, "threads"_a,
         "size x size uint8: 0 where no triangle covers the pixel centre, else 1 + the state there");

@@ -12,4 +12,5 @@ NB_MODULE(_native, m) {
   microbake::binding::bind_bary(m);
   microbake::binding::bind_dispc1(m);
   microbake::binding::bind_omm(m);
+  microbake::binding::bind_preview(m);
 }

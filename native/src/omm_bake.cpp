@@ -233,6 +233,291 @@ uint64_t hash_bytes(const uint8_t* p, size_t n) {
   return h;
 }
 
+// ---- bake(), phase by phase: check, distinct bakes (measure), rasterize, blocks, distinct
+// blocks (compact), layout and outputs ----------------------------------------------------
+
+BakeStatus check_input(const BakeInput& in) {
+  for (uint32_t t = 0; t < in.triangle_count; ++t)
+    if (in.levels[t] > kMaxLevel) return BakeStatus::BadLevel;
+  for (uint64_t i = 0; i < uint64_t(in.triangle_count) * 3; ++i)
+    if (in.indices[i] >= in.vertex_count) return BakeStatus::BadIndex;
+  if (in.image_count == 0) return BakeStatus::BadImage;
+  for (uint32_t m = 0; m < in.image_count; ++m)
+    if (!in.images[m].width || !in.images[m].height || !in.images[m].alpha == !in.images[m].alpha_u8)
+      return BakeStatus::BadImage;
+  return BakeStatus::Ok;
+}
+
+// The distinct bakes of a call: (UV triangle, level) pairs, with their 4-state scratch
+// blocks laid out one after another.
+struct Bakes {
+  std::vector<uint32_t> of_triangle;  // per triangle: its bake, or UINT32_MAX (non-finite UVs)
+  std::vector<uint32_t> triangle;     // per bake: its first triangle
+  std::vector<uint64_t> start;        // per bake + 1: offset of its scratch block
+  uint32_t nonfinite = 0;             // triangles with NaN / Inf UVs
+  uint32_t count() const { return uint32_t(triangle.size()); }
+  uint32_t level(const BakeInput& in, uint32_t b) const { return in.levels[triangle[b]]; }
+};
+
+// Measure: bit-identical UVs (in index order) and level are one bake (with `dedup`), in
+// first-use order; and the scratch each needs.
+Bakes distinct_bakes(const BakeInput& in, bool dedup) {
+  struct Key {
+    uint32_t bits[6];
+    uint8_t level;
+    bool operator==(const Key& o) const { return level == o.level && std::memcmp(bits, o.bits, sizeof bits) == 0; }
+  };
+  struct KeyHash {
+    size_t operator()(const Key& k) const {
+      return size_t(hash_bytes(reinterpret_cast<const uint8_t*>(k.bits), sizeof k.bits) ^ k.level);
+    }
+  };
+  const uint32_t T = in.triangle_count;
+  Bakes bakes;
+  bakes.of_triangle.assign(T, UINT32_MAX);
+  std::unordered_map<Key, uint32_t, KeyHash> seen;
+  for (uint32_t t = 0; t < T; ++t) {
+    Key k{};
+    bool finite = true;
+    for (int c = 0; c < 3; ++c)
+      for (int d = 0; d < 2; ++d) {
+        const float x = in.uvs[2 * size_t(in.indices[3 * t + c]) + d];
+        finite &= std::isfinite(x);
+        std::memcpy(&k.bits[2 * c + d], &x, 4);
+      }
+    k.level = in.levels[t];
+    if (!finite) {
+      ++bakes.nonfinite;
+      continue;
+    }
+    if (!dedup) {
+      bakes.of_triangle[t] = uint32_t(bakes.triangle.size());
+      bakes.triangle.push_back(t);
+      continue;
+    }
+    const auto [it, fresh] = seen.emplace(k, uint32_t(bakes.triangle.size()));
+    if (fresh) bakes.triangle.push_back(t);
+    bakes.of_triangle[t] = it->second;
+  }
+  const uint32_t B = bakes.count();
+  bakes.start.assign(B + 1, 0);
+  for (uint32_t b = 0; b < B; ++b)
+    bakes.start[b + 1] = bakes.start[b] + block_bytes(Format::FourState, bakes.level(in, b));
+  return bakes;
+}
+
+// Rasterize: every bake's states into its 4-state scratch block (zero-filled), over the
+// threads. Tasks are whole bakes when there are plenty, else subtrees of up to three levels
+// down (so a few large triangles still spread over the threads); each writes only its own
+// leaves. Returns the per-bake state counts; false when canceled.
+bool rasterize(const BakeInput& in, const BakeOptions& opt, const BakeOutput& out, const std::vector<Texture>& textures,
+               const Bakes& bakes, detail::Workers& workers, uint8_t* scratch,
+               std::vector<std::array<uint64_t, 4>>& bake_counts) {
+  const auto canceled = [&opt] {
+    return opt.cancel && std::atomic_ref<uint32_t>(*const_cast<uint32_t*>(opt.cancel)).load(std::memory_order_relaxed);
+  };
+  struct Task {
+    uint32_t bake, depth;
+    uint64_t index;
+  };
+  const uint32_t B = bakes.count();
+  std::vector<Task> tasks;
+  const bool split = opt.threads > 1 && uint64_t(B) < uint64_t(opt.threads) * 64;
+  for (uint32_t b = 0; b < B; ++b) {
+    const uint32_t lv = bakes.level(in, b);
+    const uint32_t depth = split && lv >= 2 ? std::min<uint32_t>(3, lv - 1) : 0;
+    for (uint64_t n = 0; n < (uint64_t(1) << (2 * depth)); ++n) tasks.push_back({b, depth, n});
+  }
+  std::vector<std::array<uint64_t, 4>> counts(tasks.size(), {0, 0, 0, 0});
+  if (out.progress) {
+    uint64_t total = 0;
+    for (uint32_t b = 0; b < B; ++b) total += uint64_t(1) << (2 * bakes.level(in, b));
+    std::atomic_ref<uint64_t>(out.progress[0]).store(0, std::memory_order_relaxed);
+    std::atomic_ref<uint64_t>(out.progress[1]).store(total, std::memory_order_relaxed);
+  }
+  workers.parallel_for(
+      uint32_t(tasks.size()),
+      [&](uint32_t k) {
+        if (canceled()) return;  // the rest of the loop is skipped; reported below
+        const Task& task = tasks[k];
+        const uint32_t t = bakes.triangle[task.bake];
+        UV c[3];
+        for (int i = 0; i < 3; ++i)
+          c[i] = {in.uvs[2 * size_t(in.indices[3 * t + i])], in.uvs[2 * size_t(in.indices[3 * t + i]) + 1]};
+        TriangleBaker(textures, opt)
+            .bake(c, in.levels[t], task.depth, task.index, scratch + bakes.start[task.bake], counts[k].data());
+        if (out.progress)
+          std::atomic_ref<uint64_t>(*out.progress)
+              .fetch_add(counts[k][0] + counts[k][1] + counts[k][2] + counts[k][3], std::memory_order_relaxed);
+      },
+      1, 1);  // one task at a time: their costs differ by orders of magnitude
+  if (canceled()) return false;
+  bake_counts.assign(B, {0, 0, 0, 0});
+  for (size_t k = 0; k < tasks.size(); ++k)
+    for (int i = 0; i < 4; ++i) bake_counts[tasks[k].bake][i] += counts[k][i];
+  return true;
+}
+
+// Per bake, its block in the output format: the 4-state scratch itself, or 2-state blocks
+// packed into their own buffer; a special index for a uniform one; and a hash where another
+// block of the same level could be equal.
+struct Blocks {
+  std::vector<uint64_t> start;  // per bake + 1: offset in `data`
+  const uint8_t* data = nullptr;
+  std::unique_ptr<PageBuffer> packed;  // 2-state blocks
+  std::vector<int32_t> special;        // per bake: < 0 special index, or 0
+  std::vector<uint64_t> hash;          // per bake (0 where not needed)
+};
+
+Blocks output_blocks(const BakeInput& in, const BakeOptions& opt, const Bakes& bakes, const uint8_t* scratch,
+                     const std::vector<std::array<uint64_t, 4>>& bake_counts, detail::Workers& workers) {
+  const uint32_t B = bakes.count();
+  const bool two = opt.format == Format::TwoState;
+  Blocks blocks;
+  blocks.special.assign(B, 0);
+  blocks.hash.assign(B, 0);
+  blocks.start.assign(B + 1, 0);
+  for (uint32_t b = 0; b < B; ++b) blocks.start[b + 1] = blocks.start[b] + block_bytes(opt.format, bakes.level(in, b));
+  blocks.packed = std::make_unique<PageBuffer>(two ? blocks.start[B] : 0);
+  uint8_t* const packed = blocks.packed->data();
+  blocks.data = two ? packed : scratch;
+  static constexpr auto kLow = [] {  // bit 0 of each 2-bit state of a byte -> 4 bits
+    std::array<uint8_t, 256> t{};
+    for (uint32_t v = 0; v < 256; ++v) t[v] = uint8_t((v & 1) | ((v >> 1) & 2) | ((v >> 2) & 4) | ((v >> 3) & 8));
+    return t;
+  }();
+  workers.parallel_for(B, [&](uint32_t b) {
+    const uint64_t n = uint64_t(1) << (2 * bakes.level(in, b));
+    const uint8_t* src = scratch + bakes.start[b];
+    const uint64_t len = blocks.start[b + 1] - blocks.start[b];
+    uint32_t first = src[0] & 3;
+    bool uniform = true;
+    if (two) {
+      uint8_t* dst = packed + blocks.start[b];
+      if (n >= 8) {
+        for (uint64_t j = 0; j < len; ++j) dst[j] = uint8_t(kLow[src[2 * j]] | (kLow[src[2 * j + 1]] << 4));
+        const uint8_t all = (first & 1) ? 0xFF : 0x00;
+        uint32_t differ = 0;
+        for (uint64_t j = 0; j < len; ++j) differ |= uint32_t(dst[j] != all);
+        uniform = differ == 0;
+      } else {
+        const uint8_t mask = uint8_t((1u << n) - 1);
+        dst[0] = uint8_t(kLow[src[0]] & mask);
+        uniform = dst[0] == 0 || dst[0] == mask;
+      }
+      first &= 1;
+      if (uniform && opt.special_indices) blocks.special[b] = first ? kFullyOpaque : kFullyTransparent;
+    } else {
+      uniform = bake_counts[b][first] == n;  // the bake counted its states
+      if (uniform && opt.special_indices) blocks.special[b] = -int32_t(first) - 1;
+    }
+  });
+  if (opt.dedup) {
+    std::array<uint32_t, kMaxLevel + 1> per_level{};
+    for (uint32_t b = 0; b < B; ++b) per_level[bakes.level(in, b)] += blocks.special[b] == 0;
+    workers.parallel_for(B, [&](uint32_t b) {
+      const uint32_t lv = bakes.level(in, b);
+      if (!blocks.special[b] && per_level[lv] > 1)
+        blocks.hash[b] = hash_bytes(blocks.data + blocks.start[b], blocks.start[b + 1] - blocks.start[b]) * 31 + lv;
+    });
+  }
+  return blocks;
+}
+
+// The OMMs of a call: distinct blocks in first-use order over the triangles, and their
+// layout (larger blocks first, stable, so every offset is a multiple of its block's size).
+struct Omms {
+  std::vector<uint32_t> of_bake;  // per bake: its OMM, or UINT32_MAX (special index)
+  std::vector<uint32_t> bake;     // per OMM: the bake holding its bytes
+  std::vector<uint32_t> order;    // per layout position: the OMM there
+  std::vector<uint32_t> slot;     // per OMM: its layout position
+  std::vector<uint64_t> place;    // per layout position + 1: offset in the array
+  uint32_t count() const { return uint32_t(bake.size()); }
+};
+
+// Compact: identical blocks (byte comparison, with `dedup`) share an OMM; then the layout.
+Omms distinct_blocks(const BakeInput& in, const BakeOptions& opt, const Bakes& bakes, const Blocks& blocks) {
+  Omms omms;
+  omms.of_bake.assign(bakes.count(), UINT32_MAX);
+  std::unordered_map<uint64_t, std::vector<uint32_t>> by_hash;
+  for (uint32_t t = 0; t < in.triangle_count; ++t) {
+    const uint32_t b = bakes.of_triangle[t];
+    if (b == UINT32_MAX || blocks.special[b] || omms.of_bake[b] != UINT32_MAX) continue;
+    const uint8_t* p = blocks.data + blocks.start[b];
+    const size_t len = blocks.start[b + 1] - blocks.start[b];
+    const uint32_t lv = bakes.level(in, b);
+    uint32_t found = UINT32_MAX;
+    if (opt.dedup) {
+      auto& bucket = by_hash[blocks.hash[b]];
+      for (const uint32_t o : bucket) {
+        const uint32_t ob = omms.bake[o];
+        if (bakes.level(in, ob) == lv && std::memcmp(blocks.data + blocks.start[ob], p, len) == 0) {
+          found = o;
+          break;
+        }
+      }
+      if (found == UINT32_MAX) bucket.push_back(omms.count());
+    }
+    if (found == UINT32_MAX) {
+      found = omms.count();
+      omms.bake.push_back(b);
+    }
+    omms.of_bake[b] = found;
+  }
+  const uint32_t O = omms.count();
+  omms.order.resize(O);
+  for (uint32_t o = 0; o < O; ++o) omms.order[o] = o;
+  std::stable_sort(omms.order.begin(), omms.order.end(), [&](uint32_t x, uint32_t y) {
+    return bakes.level(in, omms.bake[x]) > bakes.level(in, omms.bake[y]);
+  });
+  omms.slot.resize(O);
+  omms.place.assign(O + 1, 0);
+  for (uint32_t k = 0; k < O; ++k) {
+    const uint32_t b = omms.bake[omms.order[k]];
+    omms.slot[omms.order[k]] = k;
+    omms.place[k + 1] = omms.place[k] + (blocks.start[b + 1] - blocks.start[b]);
+  }
+  return omms;
+}
+
+// The outputs: array data (copied in pieces of at most 1 MiB, so a few large blocks spread
+// over the threads too), descriptors, per-triangle indices and the state counts.
+void write_outputs(const BakeInput& in, const BakeOptions& opt, const BakeOutput& out, const Bakes& bakes,
+                   const Blocks& blocks, const Omms& omms, const std::vector<std::array<uint64_t, 4>>& bake_counts,
+                   detail::Workers& workers, BakeResult& r) {
+  const uint32_t O = omms.count();
+  constexpr uint64_t kPiece = uint64_t(1) << 20;
+  std::vector<std::pair<uint32_t, uint64_t>> pieces;  // (layout position, offset in the block)
+  for (uint32_t k = 0; k < O; ++k)
+    for (uint64_t at = 0; at < omms.place[k + 1] - omms.place[k]; at += kPiece) pieces.emplace_back(k, at);
+  workers.parallel_for(uint32_t(pieces.size()), [&](uint32_t i) {
+    const auto [k, at] = pieces[i];
+    const uint32_t b = omms.bake[omms.order[k]];
+    std::memcpy(out.array + omms.place[k] + at, blocks.data + blocks.start[b] + at,
+                std::min(kPiece, omms.place[k + 1] - omms.place[k] - at));
+  });
+  workers.parallel_for(O, [&](uint32_t k) {
+    const uint32_t b = omms.bake[omms.order[k]];
+    const uint32_t off32 = uint32_t(omms.place[k]);
+    const uint16_t lv = bakes.level(in, b), fmt = uint16_t(opt.format);
+    std::memcpy(out.descriptors + 8 * size_t(k), &off32, 4);
+    std::memcpy(out.descriptors + 8 * size_t(k) + 4, &lv, 2);
+    std::memcpy(out.descriptors + 8 * size_t(k) + 6, &fmt, 2);
+  });
+  for (uint32_t t = 0; t < in.triangle_count; ++t) {
+    const uint32_t b = bakes.of_triangle[t];
+    if (b == UINT32_MAX) {
+      out.indices[t] = kFullyUnknownOpaque;
+      r.states[3] += uint64_t(1) << (2 * in.levels[t]);
+      continue;
+    }
+    out.indices[t] = blocks.special[b] ? blocks.special[b] : int32_t(omms.slot[omms.of_bake[b]]);
+    for (int s = 0; s < 4; ++s) r.states[s] += bake_counts[b][s];
+  }
+  r.array_size = omms.place[O];
+  r.omm_count = O;
+}
+
 }  // namespace
 
 uint64_t array_bound(const uint8_t* levels, uint32_t triangle_count, Format format) {
@@ -264,243 +549,27 @@ void alpha_ranges(uint32_t count, const double* uv, const Image* images, uint32_
 
 BakeResult bake(const BakeInput& in, const BakeOptions& opt, const BakeOutput& out) {
   BakeResult r;
-  const auto canceled = [&opt] {
-    return opt.cancel && std::atomic_ref<uint32_t>(*const_cast<uint32_t*>(opt.cancel)).load(std::memory_order_relaxed);
-  };
-  const uint32_t T = in.triangle_count;
-  for (uint32_t t = 0; t < T; ++t)
-    if (in.levels[t] > kMaxLevel) return r.status = BakeStatus::BadLevel, r;
-  for (uint64_t i = 0; i < uint64_t(T) * 3; ++i)
-    if (in.indices[i] >= in.vertex_count) return r.status = BakeStatus::BadIndex, r;
-  if (in.image_count == 0) return r.status = BakeStatus::BadImage, r;
-  for (uint32_t m = 0; m < in.image_count; ++m)
-    if (!in.images[m].width || !in.images[m].height || !in.images[m].alpha == !in.images[m].alpha_u8)
-      return r.status = BakeStatus::BadImage, r;
+  if ((r.status = check_input(in)) != BakeStatus::Ok) return r;
   detail::Workers workers(opt.threads);
   std::vector<Texture> textures;
   textures.reserve(in.image_count);
   for (uint32_t m = 0; m < in.image_count; ++m) textures.emplace_back(in.images[m], opt);
-
-  // Distinct bakes: bit-identical UVs (in index order) and level, in first-use order.
-  struct Key {
-    uint32_t bits[6];
-    uint8_t level;
-    bool operator==(const Key& o) const { return level == o.level && std::memcmp(bits, o.bits, sizeof bits) == 0; }
-  };
-  struct KeyHash {
-    size_t operator()(const Key& k) const {
-      return size_t(hash_bytes(reinterpret_cast<const uint8_t*>(k.bits), sizeof k.bits) ^ k.level);
-    }
-  };
-  std::vector<uint32_t> bake_of(T, UINT32_MAX);  // per triangle: its bake, or UINT32_MAX (non-finite)
-  std::vector<uint32_t> bake_tri;                // per bake: its first triangle
-  {
-    std::unordered_map<Key, uint32_t, KeyHash> seen;
-    for (uint32_t t = 0; t < T; ++t) {
-      Key k{};
-      bool finite = true;
-      for (int c = 0; c < 3; ++c)
-        for (int d = 0; d < 2; ++d) {
-          const float x = in.uvs[2 * size_t(in.indices[3 * t + c]) + d];
-          finite &= std::isfinite(x);
-          std::memcpy(&k.bits[2 * c + d], &x, 4);
-        }
-      k.level = in.levels[t];
-      if (!finite) {
-        ++r.nonfinite_triangles;
-        continue;
-      }
-      if (!opt.dedup) {
-        bake_of[t] = uint32_t(bake_tri.size());
-        bake_tri.push_back(t);
-        continue;
-      }
-      const auto [it, fresh] = seen.emplace(k, uint32_t(bake_tri.size()));
-      if (fresh) bake_tri.push_back(t);
-      bake_of[t] = it->second;
-    }
-  }
-  const uint32_t B = uint32_t(bake_tri.size());
-  r.bakes = B;
-  // Scratch: every bake's 4-state block.
-  std::vector<uint64_t> start(B + 1, 0);
-  for (uint32_t b = 0; b < B; ++b) start[b + 1] = start[b] + block_bytes(Format::FourState, in.levels[bake_tri[b]]);
-  PageBuffer scratch(start[B]);
-  // Tasks: whole bakes when there are plenty, else subtrees of up to three levels down (so
-  // a few large triangles still spread over the threads); each writes only its own leaves.
-  struct Task {
-    uint32_t bake, depth;
-    uint64_t index;
-  };
-  std::vector<Task> tasks;
-  const bool split = opt.threads > 1 && uint64_t(B) < uint64_t(opt.threads) * 64;
-  for (uint32_t b = 0; b < B; ++b) {
-    const uint32_t lv = in.levels[bake_tri[b]];
-    const uint32_t depth = split && lv >= 2 ? std::min<uint32_t>(3, lv - 1) : 0;
-    for (uint64_t n = 0; n < (uint64_t(1) << (2 * depth)); ++n) tasks.push_back({b, depth, n});
-  }
-  std::vector<std::array<uint64_t, 4>> counts(tasks.size(), {0, 0, 0, 0});
-  if (out.progress) {
-    uint64_t total = 0;
-    for (uint32_t b = 0; b < B; ++b) total += uint64_t(1) << (2 * in.levels[bake_tri[b]]);
-    std::atomic_ref<uint64_t>(out.progress[0]).store(0, std::memory_order_relaxed);
-    std::atomic_ref<uint64_t>(out.progress[1]).store(total, std::memory_order_relaxed);
-  }
-  {
-    workers.parallel_for(
-        uint32_t(tasks.size()),
-        [&](uint32_t k) {
-          if (canceled()) return;  // the rest of the loop is skipped; reported below
-          const Task& task = tasks[k];
-          const uint32_t t = bake_tri[task.bake];
-          UV c[3];
-          for (int i = 0; i < 3; ++i)
-            c[i] = {in.uvs[2 * size_t(in.indices[3 * t + i])], in.uvs[2 * size_t(in.indices[3 * t + i]) + 1]};
-          TriangleBaker(textures, opt)
-              .bake(c, in.levels[t], task.depth, task.index, scratch.data() + start[task.bake], counts[k].data());
-          if (out.progress)
-            std::atomic_ref<uint64_t>(*out.progress)
-                .fetch_add(counts[k][0] + counts[k][1] + counts[k][2] + counts[k][3], std::memory_order_relaxed);
-        },
-        1, 1);  // one task at a time: their costs differ by orders of magnitude
-  }
-  if (canceled()) return r.status = BakeStatus::Canceled, r;
-  std::vector<std::array<uint64_t, 4>> bake_counts(B, {0, 0, 0, 0});
-  for (size_t k = 0; k < tasks.size(); ++k)
-    for (int i = 0; i < 4; ++i) bake_counts[tasks[k].bake][i] += counts[k][i];
-
-  // Per bake: the output block (2-state packed if asked) or a special index; and its hash.
-  const bool two = opt.format == Format::TwoState;
-  std::vector<int32_t> special(B, 0);  // < 0: special index
-  std::vector<uint64_t> hash(B, 0);
-  std::vector<uint64_t> ostart(B + 1, 0);
-  for (uint32_t b = 0; b < B; ++b) ostart[b + 1] = ostart[b] + block_bytes(opt.format, in.levels[bake_tri[b]]);
-  // 4-state blocks are the scratch itself; 2-state ones are packed into their own buffer
-  PageBuffer packed(two ? ostart[B] : 0);
-  const uint8_t* blocks = two ? packed.data() : scratch.data();
-  static constexpr auto kLow = [] {  // bit 0 of each 2-bit state of a byte -> 4 bits
-    std::array<uint8_t, 256> t{};
-    for (uint32_t v = 0; v < 256; ++v) t[v] = uint8_t((v & 1) | ((v >> 1) & 2) | ((v >> 2) & 4) | ((v >> 3) & 8));
-    return t;
-  }();
-  workers.parallel_for(B, [&](uint32_t b) {
-    const uint32_t lv = in.levels[bake_tri[b]];
-    const uint64_t n = uint64_t(1) << (2 * lv);
-    const uint8_t* src = scratch.data() + start[b];
-    const uint64_t len = ostart[b + 1] - ostart[b];
-    uint32_t first = src[0] & 3;
-    bool uniform = true;
-    if (two) {
-      uint8_t* dst = packed.data() + ostart[b];
-      if (n >= 8) {
-        for (uint64_t j = 0; j < len; ++j) dst[j] = uint8_t(kLow[src[2 * j]] | (kLow[src[2 * j + 1]] << 4));
-        const uint8_t all = (first & 1) ? 0xFF : 0x00;
-        uint32_t differ = 0;
-        for (uint64_t j = 0; j < len; ++j) differ |= uint32_t(dst[j] != all);
-        uniform = differ == 0;
-      } else {
-        const uint8_t mask = uint8_t((1u << n) - 1);
-        dst[0] = uint8_t(kLow[src[0]] & mask);
-        uniform = dst[0] == 0 || dst[0] == mask;
-      }
-      first &= 1;
-      if (uniform && opt.special_indices) special[b] = first ? kFullyOpaque : kFullyTransparent;
-    } else {
-      uniform = bake_counts[b][first] == n;  // the bake counted its states
-      if (uniform && opt.special_indices) special[b] = -int32_t(first) - 1;
-    }
-  });
-  // Hashes, only where another block of the same level could be equal.
-  if (opt.dedup) {
-    std::array<uint32_t, kMaxLevel + 1> per_level{};
-    for (uint32_t b = 0; b < B; ++b) per_level[in.levels[bake_tri[b]]] += special[b] == 0;
-    workers.parallel_for(B, [&](uint32_t b) {
-      const uint32_t lv = in.levels[bake_tri[b]];
-      if (!special[b] && per_level[lv] > 1)
-        hash[b] = hash_bytes(blocks + ostart[b], ostart[b + 1] - ostart[b]) * 31 + lv;
-    });
-  }
-
-  // Distinct blocks (byte comparison), in first-use order over the triangles.
-  std::vector<uint32_t> omm_of_bake(B, UINT32_MAX);
-  std::vector<uint32_t> omm_bake;  // per OMM: the bake holding its bytes
-  {
-    std::unordered_map<uint64_t, std::vector<uint32_t>> by_hash;
-    for (uint32_t t = 0; t < T; ++t) {
-      const uint32_t b = bake_of[t];
-      if (b == UINT32_MAX || special[b] || omm_of_bake[b] != UINT32_MAX) continue;
-      const uint8_t* p = blocks + ostart[b];
-      const size_t len = ostart[b + 1] - ostart[b];
-      const uint32_t lv = in.levels[bake_tri[b]];
-      uint32_t found = UINT32_MAX;
-      if (opt.dedup) {
-        auto& bucket = by_hash[hash[b]];
-        for (const uint32_t o : bucket) {
-          const uint32_t ob = omm_bake[o];
-          if (in.levels[bake_tri[ob]] == lv && std::memcmp(blocks + ostart[ob], p, len) == 0) {
-            found = o;
-            break;
-          }
-        }
-        if (found == UINT32_MAX) bucket.push_back(uint32_t(omm_bake.size()));
-      }
-      if (found == UINT32_MAX) {
-        found = uint32_t(omm_bake.size());
-        omm_bake.push_back(b);
-      }
-      omm_of_bake[b] = found;
-    }
-  }
-  // Layout: larger blocks first (stable), so offsets are multiples of the block size.
-  const uint32_t O = uint32_t(omm_bake.size());
-  std::vector<uint32_t> order(O);
-  for (uint32_t o = 0; o < O; ++o) order[o] = o;
-  std::stable_sort(order.begin(), order.end(), [&](uint32_t x, uint32_t y) {
-    return in.levels[bake_tri[omm_bake[x]]] > in.levels[bake_tri[omm_bake[y]]];
-  });
-  std::vector<uint32_t> slot(O);
-  std::vector<uint64_t> place(O + 1, 0);  // by layout position
-  for (uint32_t k = 0; k < O; ++k) {
-    const uint32_t b = omm_bake[order[k]];
-    slot[order[k]] = k;
-    place[k + 1] = place[k] + (ostart[b + 1] - ostart[b]);
-  }
-  const uint64_t offset = place[O];
-  if (offset > out.array_capacity || offset > UINT32_MAX) {
+  const Bakes bakes = distinct_bakes(in, opt.dedup);
+  r.nonfinite_triangles = bakes.nonfinite;
+  r.bakes = bakes.count();
+  PageBuffer scratch(bakes.start.back());
+  std::vector<std::array<uint64_t, 4>> bake_counts;
+  if (!rasterize(in, opt, out, textures, bakes, workers, scratch.data(), bake_counts))
+    return r.status = BakeStatus::Canceled, r;
+  const Blocks blocks = output_blocks(in, opt, bakes, scratch.data(), bake_counts, workers);
+  const Omms omms = distinct_blocks(in, opt, bakes, blocks);
+  const uint64_t size = omms.place.back();
+  if (size > out.array_capacity || size > UINT32_MAX) {
     r.status = BakeStatus::BufferTooSmall;
-    r.array_size = offset;
+    r.array_size = size;
     return r;
   }
-  // Copies in pieces of at most 1 MiB, so a few large blocks spread over the threads too.
-  constexpr uint64_t kPiece = uint64_t(1) << 20;
-  std::vector<std::pair<uint32_t, uint64_t>> pieces;  // (layout position, offset in the block)
-  for (uint32_t k = 0; k < O; ++k)
-    for (uint64_t at = 0; at < place[k + 1] - place[k]; at += kPiece) pieces.emplace_back(k, at);
-  workers.parallel_for(uint32_t(pieces.size()), [&](uint32_t i) {
-    const auto [k, at] = pieces[i];
-    const uint32_t b = omm_bake[order[k]];
-    std::memcpy(out.array + place[k] + at, blocks + ostart[b] + at, std::min(kPiece, place[k + 1] - place[k] - at));
-  });
-  workers.parallel_for(O, [&](uint32_t k) {
-    const uint32_t b = omm_bake[order[k]];
-    const uint32_t off32 = uint32_t(place[k]);
-    const uint16_t lv = in.levels[bake_tri[b]], fmt = uint16_t(opt.format);
-    std::memcpy(out.descriptors + 8 * size_t(k), &off32, 4);
-    std::memcpy(out.descriptors + 8 * size_t(k) + 4, &lv, 2);
-    std::memcpy(out.descriptors + 8 * size_t(k) + 6, &fmt, 2);
-  });
-  for (uint32_t t = 0; t < T; ++t) {
-    const uint32_t b = bake_of[t];
-    if (b == UINT32_MAX) {
-      out.indices[t] = kFullyUnknownOpaque;
-      r.states[3] += uint64_t(1) << (2 * in.levels[t]);
-      continue;
-    }
-    out.indices[t] = special[b] ? special[b] : int32_t(slot[omm_of_bake[b]]);
-    for (int s = 0; s < 4; ++s) r.states[s] += bake_counts[b][s];
-  }
-  r.array_size = offset;
-  r.omm_count = O;
+  write_outputs(in, opt, out, bakes, blocks, omms, bake_counts, workers, r);
   return r;
 }
 

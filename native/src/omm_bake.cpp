@@ -104,6 +104,42 @@ class TriangleBaker {
     return classify(l, h, t.cutoff());
   }
 
+  // Bilinear: the state the cell maps (Texture::cell_side) prove over the triangle's cells of
+  // the centre grid (those bound() reads the texels of, padded) in every texture: T or O; 2
+  // when they show those texels on both sides, so bound() would say 2 too; 3 when they cannot
+  // tell (outside the image, wide, float texels on both sides or NaN, a padded cell): then
+  // bound() decides. Also reports the footprint's size, as bound() does.
+  int cells(UV a, UV b, UV c, double& extent) const {
+    int s = -1;
+    bool unknown = false;
+    for (const Texture& t : tex_) {
+      const P2 pa = texel_point(a, t), pb = texel_point(b, t), pc = texel_point(c, t);
+      const double x0 = std::min(std::min(pa.x, pb.x), pc.x), x1 = std::max(std::max(pa.x, pb.x), pc.x);
+      const double y0 = std::min(std::min(pa.y, pb.y), pc.y), y1 = std::max(std::max(pa.y, pb.y), pc.y);
+      extent = std::max(extent, std::max(x1 - x0, y1 - y0));
+      if (s == 2) continue;
+      constexpr double kFar = 1e15;  // (and NaN): no conversion to integers out of range
+      if (!(x0 > -kFar && x1 < kFar && y0 > -kFar && y1 < kFar)) {
+        unknown = true;
+        continue;
+      }
+      // bound()'s cells, padded as the box bound is (a texel point may be rounded): a
+      // superset; where the pad adds a cell, only a proof counts, else bound() decides
+      const double pad = 1e-9 * (1.0 + std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1));
+      const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
+      const double pi0 = ffloor(x0 - 0.5 - pad), pi1 = ffloor(x1 - 0.5 + pad);
+      const double pj0 = ffloor(y0 - 0.5 - pad), pj1 = ffloor(y1 - 0.5 + pad);
+      int k = t.cell_side(int64_t(pi0), int64_t(pi1), int64_t(pj0), int64_t(pj1));
+      if (k == 2 && (pi0 != i0 || pi1 != i1 || pj0 != j0 || pj1 != j1)) k = 3;
+      if (k == 2 && !t.texels_u8()) k = 3;  // (a NaN float texel: bound() decides, as before)
+      if (k == 3)
+        unknown = true;
+      else
+        s = k == 2 ? 2 : combine(s, (k == 1) == opt_.opaque_above ? 1 : 0);
+    }
+    return s == 2 ? 2 : unknown ? 3 : s;
+  }
+
   // The state the influencing texels prove (Exact::cover), over every texture.
   int cover(UV a, UV b, UV c) const {
     int s = -1;
@@ -155,15 +191,25 @@ class TriangleBaker {
   void node(const Pt& a, const Pt& b, const Pt& c, uint32_t depth, uint64_t index) {
     const uint64_t leaves = uint64_t(1) << (2 * (level_ - depth));
     if ((a.side | b.side | c.side) != 3) {  // the corners agree: try to prove the node uniform
-      // bilinear, up to kBoxCells cells: the box bound first, which ends most of them (near a
-      // contour the texels usually straddle the cutoff even where the surface does not);
-      // what it leaves goes the way it would without it (bound, cover, exact), so it only
-      // adds known states, all of them sound
-      int s = opt_.filter == Filter::Linear ? box(a.uv, b.uv, c.uv) : 2;
-      if (s != 2) return fill(index * leaves, leaves, uint32_t(s));
+      // bilinear: first the cell maps, a few bit tests that end the nodes away from the
+      // contour (exactly where bound() would, which they then stand in for); then, up to
+      // kBoxCells cells, the box bound, which ends most of the rest (near a contour the
+      // texels usually straddle the cutoff even where the surface does not). What they leave
+      // goes the way it would without them (bound, cover, exact), so they only add known
+      // states, all of them sound
       double extent = 0;
-      s = -1;
-      for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
+      int s = 3;
+      if (opt_.filter == Filter::Linear) {
+        s = cells(a.uv, b.uv, c.uv, extent);
+        if (s < 2) return fill(index * leaves, leaves, uint32_t(s));
+        const int sb = box(a.uv, b.uv, c.uv);
+        if (sb != 2) return fill(index * leaves, leaves, uint32_t(sb));
+      }
+      if (s == 3) {  // the cell maps could not tell: the pyramid bound
+        extent = 0;
+        s = -1;
+        for (const Texture& t : tex_) s = combine(s, bound(a.uv, b.uv, c.uv, t, extent));
+      }
       // wide footprints: the pyramid walk over the texels that matter, cheaper than the
       // exact test there
       if (s == 2 && extent > kExactExtent) s = cover(a.uv, b.uv, c.uv);

@@ -28,13 +28,16 @@ namespace {
 
 // floor / ceil without a libm call (the baseline x86-64 target has no roundsd): exact for
 // every double; the conversion handles |x| < 2^52, beyond which x is already whole.
-double ffloor(double x) {
-  if (!(std::abs(x) < 4503599627370496.0)) return std::floor(x);  // whole, infinite or NaN
+// Always inlined: called several times per node, where a call costs more than the work.
+[[gnu::always_inline]] inline double ffloor(double x) {
+  if (!(std::abs(x) < 4503599627370496.0)) [[unlikely]]
+    return std::floor(x);  // whole, infinite or NaN
   const double t = double(int64_t(x));
   return t > x ? t - 1 : t;
 }
-double fceil(double x) {
-  if (!(std::abs(x) < 4503599627370496.0)) return std::ceil(x);
+[[gnu::always_inline]] inline double fceil(double x) {
+  if (!(std::abs(x) < 4503599627370496.0)) [[unlikely]]
+    return std::ceil(x);
   const double t = double(int64_t(x));
   return t < x ? t + 1 : t;
 }

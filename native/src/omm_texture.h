@@ -11,6 +11,7 @@
 #include <cstring>
 #include <memory>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 #include "microbake/omm.h"
@@ -301,6 +302,124 @@ class Pyramid {
   std::unique_ptr<std::atomic<uint8_t>[]> tiles_;
 };
 
+// Per cell (i, j) of the bilinear centre grid whose four texels (i, j), (i+1, j), (i, j+1),
+// (i+1, j+1) are inside the image: whether all four are above the cutoff (alpha > cutoff,
+// or >= for Compare::GreaterEqual), and whether all four are not. Over the closed cell the
+// bilinear patch is a convex combination of those four texels, so in such a cell it is on
+// that side at every point, exactly (no rounding: texels are compared, nothing computed).
+// A set of cells all on one side proves the same of every point they hold; a NaN texel (or
+// cutoff) is on neither side. Two bit maps, one bit per cell, 64 cells a word, built per
+// tile of 64 x 64 cells on first use and shared by the call's threads (once flags, as the
+// pyramid): a call pays for the cells its triangles reach.
+template <class T>
+class CellSides {
+ public:
+  static constexpr uint32_t kLog = 6;  // 64 x 64 cells per tile, one word per tile row
+
+  CellSides(const T* texels, uint32_t w, uint32_t h, double cutoff, bool greater_equal)
+      : tex_(texels), w_(w), h_(h), C_(cutoff), ge_(greater_equal) {
+    if (w < 2 || h < 2) return;  // no cell: every query says "cannot tell"
+    words_ = ((w - 1) + 63) / 64;
+    const size_t n = size_t(words_) * (h - 1);
+    above_.reset(new uint64_t[n]);  // uninitialised: a page is touched when a tile on it is built
+    below_.reset(new uint64_t[n]);
+    tiles_.reset(new std::atomic<uint8_t>[size_t(words_) * (((h - 1) + 63) / 64)]());
+  }
+
+  // For cells [i0, i1] x [j0, j1]: 1 every one above, 0 every one not above, 2 neither, 3
+  // when the range is not inside the cells of the image or wider than 64 cells (then nothing
+  // is known from here).
+  int side(int64_t i0, int64_t i1, int64_t j0, int64_t j1) const {
+    if (!(i0 >= 0 && j0 >= 0 && i1 < int64_t(w_) - 1 && j1 < int64_t(h_) - 1 && i1 - i0 < 64 && i0 <= i1 && j0 <= j1))
+      return 3;
+    const uint32_t k0 = uint32_t(i0 >> kLog), k1 = uint32_t(i1 >> kLog);
+    // the bits of [i0, i1] in words k0 (m0) and k1 (m1; k1 is k0 or k0 + 1)
+    const uint64_t lo_bits = ~uint64_t(0) << (i0 & 63), hi_bits = ~uint64_t(0) >> (63 - (i1 & 63));
+    const uint64_t m0 = k0 == k1 ? lo_bits & hi_bits : lo_bits, m1 = k0 == k1 ? 0 : hi_bits;
+    bool all_above = true, all_below = true;
+    for (int64_t j = j0; j <= j1; ++j) {
+      if (j == j0 || (j & 63) == 0) {  // a new tile row: its (one or two) tiles built
+        tile(k0, uint32_t(j >> kLog));
+        if (k1 != k0) tile(k1, uint32_t(j >> kLog));
+      }
+      const size_t at = size_t(j) * words_ + k0;
+      all_above &= (above_[at] & m0) == m0, all_below &= (below_[at] & m0) == m0;
+      if (m1) all_above &= (above_[at + 1] & m1) == m1, all_below &= (below_[at + 1] & m1) == m1;
+      if (!all_above && !all_below) return 2;
+    }
+    return all_above ? 1 : 0;
+  }
+
+ private:
+  void tile(uint32_t tx, uint32_t ty) const {
+    std::atomic<uint8_t>& state = tiles_[size_t(ty) * words_ + tx];
+    if (state.load(std::memory_order_acquire) != 2) [[unlikely]]
+      once(state, [&] { build(tx, ty); });
+  }
+
+  // Bit k: texel (x + k, y) above (`want` true) or not above (false); n <= 64 texels.
+  uint64_t row_bits(uint32_t x, uint32_t y, uint32_t n, bool want) const {
+    const T* p = tex_ + size_t(y) * w_ + x;
+    uint64_t bits = 0;
+    uint32_t k = 0;
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, uint8_t>) {
+      // whole bytes against the cutoff: above <=> t >= first, the least byte above it
+      const double first = ge_ ? std::ceil(C_) : std::floor(C_) + 1;
+      if (first > 0 && first <= 255) {
+        const __m128i bias = _mm_set1_epi8(char(0x80));
+        const __m128i lim = _mm_set1_epi8(char(uint8_t(first - 1) ^ 0x80));  // t >= first <=> t > first - 1
+        for (; k + 16 <= n; k += 16) {
+          const __m128i v = _mm_xor_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + k)), bias);
+          uint64_t m = uint32_t(_mm_movemask_epi8(_mm_cmpgt_epi8(v, lim)));  // signed compare of biased bytes
+          if (!want) m = ~m & 0xFFFF;
+          bits |= m << k;
+        }
+      }
+    }
+#endif
+    for (; k < n; ++k) {
+      const double v = double(p[k]);
+      const bool above = ge_ ? v >= C_ : v > C_, below = ge_ ? v < C_ : v <= C_;
+      bits |= uint64_t(want ? above : below) << k;
+    }
+    return bits;
+  }
+
+  // Cells [64 tx, 64 tx + 64) x [64 ty, 64 ty + 64) (clipped): from the texel rows' bits.
+  void build(uint32_t tx, uint32_t ty) const {
+    const uint32_t x = tx << kLog, y0 = ty << kLog;
+    const uint32_t cells = std::min<uint32_t>(64, w_ - 1 - x), y1 = std::min<uint32_t>(y0 + 64, h_ - 1);
+    const uint32_t texels = std::min<uint32_t>(64, w_ - x);  // texels x .. x + 63 in the word
+    const bool extra = x + 64 < w_;                          // texel x + 64: the last cell's right taps
+    const uint64_t valid = cells == 64 ? ~uint64_t(0) : (uint64_t(1) << cells) - 1;
+    for (int want = 0; want < 2; ++want) {
+      uint64_t* out = want ? above_.get() : below_.get();
+      auto row = [&](uint32_t yy, uint64_t& b, uint64_t& pairs) {
+        b = row_bits(x, yy, texels, want);
+        const bool last = extra && row_bits(x + 64, yy, 1, want) != 0;
+        pairs = b & ((b >> 1) | (uint64_t(last) << 63));  // bit k: texels k and k + 1
+      };
+      uint64_t b, top;
+      row(y0, b, top);
+      for (uint32_t yy = y0; yy < y1; ++yy) {
+        uint64_t bottom;
+        row(yy + 1, b, bottom);
+        out[size_t(yy) * words_ + tx] = top & bottom & valid;
+        top = bottom;
+      }
+    }
+  }
+
+  const T* tex_;
+  uint32_t w_, h_;
+  double C_;
+  bool ge_;
+  uint32_t words_ = 0;                             // words per cell row
+  std::unique_ptr<uint64_t[]> above_, below_;      // per cell row, words_ each; written before publishing
+  std::unique_ptr<std::atomic<uint8_t>[]> tiles_;  // per tile
+};
+
 // One image with its addressing and min/max pyramid, in the image's own units: UNORM8 as
 // the byte values 0..255 with the cutoff (and border alpha) times 255, floats as they are.
 // Both are exact in double (a float cutoff times 255 has at most 32 significant bits), so a
@@ -315,10 +434,14 @@ class Texture {
         border_(scale_ * double(opt.border_alpha)),
         cutoff_(scale_ * double(opt.cutoff)),
         max_abs_(img.alpha_u8 ? std::max(std::max(255.0, std::abs(border_)), std::abs(cutoff_)) : -1.0) {
-    if (img.alpha_u8)
+    const bool ge = opt.compare == Compare::GreaterEqual;
+    if (img.alpha_u8) {
       p8_ = std::make_unique<Pyramid<uint8_t>>(img.alpha_u8, img.width, img.height);
-    else
+      c8_ = std::make_unique<CellSides<uint8_t>>(img.alpha_u8, img.width, img.height, cutoff_, ge);
+    } else {
       pf_ = std::make_unique<Pyramid<float>>(img.alpha, img.width, img.height);
+      cf_ = std::make_unique<CellSides<float>>(img.alpha, img.width, img.height, cutoff_, ge);
+    }
   }
 
   uint32_t width() const { return img_.width; }
@@ -341,6 +464,12 @@ class Texture {
     const int64_t x = ax_.map(i), y = ay_.map(j);
     if (x < 0 || y < 0) return border_;
     return at(size_t(x), size_t(y));
+  }
+
+  // CellSides::side over bilinear cells [i0, i1] x [j0, j1]: 1 all above the cutoff, 0 all
+  // not above, 2 neither, 3 not known from the cell maps (outside the image, too wide).
+  int cell_side(int64_t i0, int64_t i1, int64_t j0, int64_t j1) const {
+    return c8_ ? c8_->side(i0, i1, j0, j1) : cf_->side(i0, i1, j0, j1);
   }
 
   // Min/max of a superset of the texels that integer coordinates [x0, x1] x [y0, y1] reach.
@@ -370,6 +499,8 @@ class Texture {
   double scale_, border_, cutoff_, max_abs_;
   std::unique_ptr<Pyramid<uint8_t>> p8_;
   std::unique_ptr<Pyramid<float>> pf_;
+  std::unique_ptr<CellSides<uint8_t>> c8_;
+  std::unique_ptr<CellSides<float>> cf_;
 };
 
 }  // namespace

@@ -279,7 +279,9 @@ def test_random_exact_ties_are_exact():
 def _exact_value(alpha):
     def value(i, j, mu, mv):
         x, y = address(i, alpha.shape[1], mu), address(j, alpha.shape[0], mv)
-        return Fraction(0) if x is None or y is None else Fraction(int(alpha[y, x]), 255)
+        if x is None or y is None:
+            return Fraction(0)
+        return Fraction(int(alpha[y, x]), 255) if alpha.dtype == np.uint8 else Fraction(float(alpha[y, x]))
 
     return value
 
@@ -362,6 +364,11 @@ def test_claimed_states_hold_exactly_at_ties(alpha, tris, level, filt, modes, co
         address=modes,
         promotion="force-opaque",
     )
+    _check_exactly(b, uvs, idx, a, level, filt, modes, compare, opaque_above, cutoff)
+
+
+def _check_exactly(b, uvs, idx, a, level, filt, modes, compare, opaque_above, cutoff):
+    """Every state `b` claims, checked with exact_oracle over the exact micro-triangles."""
     c = Fraction(cutoff)
     n = 1 << level
     tab = grid.bird_triangles_table(level).reshape(-1, 7)
@@ -383,3 +390,50 @@ def test_claimed_states_hold_exactly_at_ties(alpha, tris, level, filt, modes, co
             below_all = hi <= c if compare == "gt" else hi < c
             opaque_side, other_side = (above_all, below_all) if opaque_above else (below_all, above_all)
             assert opaque_side if s == 1 else other_side, (t, m, tri, lo, hi, s)
+
+
+# Over images of more than 64 x 64 texels the baker ends most nodes from its per-cell bit
+# maps (each bilinear cell's four texels all above the cutoff, or all not; built per tile of
+# 64 x 64 cells). Blocks of 4 x 4 equal texels (many uniform cells) with values at the cutoff and
+# on both sides (ties in float, and UNORM8 bytes whose pairs sum to 255), quarter-texel
+# UVs near the image's edges and the tiles' seams: every claimed state checked exactly.
+@settings(max_examples=150, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    as_bytes=st.booleans(),
+    tris=st.lists(
+        st.lists(st.tuples(st.integers(-6, 14), st.integers(-6, 14)), min_size=3, max_size=3), min_size=1, max_size=2
+    ),
+    origin=st.sampled_from([(0, 0), (60, 61), (125, 3), (2, 126), (61, 127)]),
+    level=st.integers(0, 2),
+    modes=st.tuples(st.sampled_from(MODES), st.sampled_from(MODES)),
+    compare=st.sampled_from(["gt", "ge"]),
+    opaque_above=st.booleans(),
+    cutoff=st.sampled_from([0.5, 0.25, 0.375]),
+)
+def test_claimed_states_hold_exactly_over_cell_maps(
+    seed, as_bytes, tris, origin, level, modes, compare, opaque_above, cutoff
+):
+    w, h = 131, 134
+    rng = np.random.default_rng(seed)
+    if as_bytes:
+        values = np.array([0, 64, 127, 128, 191, 255], np.uint8)
+    else:
+        values = np.array([0.0, cutoff - 0.125, cutoff, cutoff, cutoff, cutoff + 0.125, 1.0], np.float32)
+    blocks = rng.integers(0, len(values), size=(h // 4 + 1, w // 4 + 1))
+    a = np.kron(values[blocks], np.ones((4, 4), values.dtype))[:h, :w].copy()
+    uvs = np.array([((origin[0] + x / 4) / w, (origin[1] + y / 4) / h) for t in tris for x, y in t], dtype=np.float32)
+    idx = np.arange(len(uvs), dtype=np.uint32).reshape(-1, 3)
+    b = omm.bake(
+        idx,
+        uvs,
+        a,
+        level=level,
+        cutoff=cutoff,
+        compare=compare,
+        opaque_above=opaque_above,
+        filter="linear",
+        address=modes,
+        promotion="force-opaque",
+    )
+    _check_exactly(b, uvs, idx, a, level, "linear", modes, compare, opaque_above, cutoff)

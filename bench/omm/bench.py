@@ -1,6 +1,6 @@
 """Opacity micromap baker benchmark: the issue's cases, one and two threads.
 
-    .venv/bin/python bench/omm/bench.py [--repeat 3] [--json out.json] [--quick]
+    .venv/bin/python bench/omm/bench.py [--repeat 3] [--json out.json] [--quick] [--no-brute-force]
 
 Cases: the 2-triangle AlphaBlendModeTest vector and synth200 (a 200-triangle jittered grid
 over the synth10k texture, 1024^2) at levels 4, 6, 8 - small calls, where a fixed cost per
@@ -89,7 +89,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
+    ap.add_argument("--no-brute-force", action="store_true", help="skip the brute-force baseline rows")
     args = ap.parse_args()
+    brute = not args.no_brute_force
     rows: list[dict[str, Any]] = []
     synth = load_case("synth10k")
     two = load_case("AlphaBlendModeTest")
@@ -110,14 +112,21 @@ def main() -> None:
                     level,
                     fmt,
                     args.repeat,
-                    baseline=fmt == 4 and level <= 6,
+                    baseline=brute and fmt == 4 and level <= 6,
                 )
             )
     gvf = load_case("GlassVaseFlowers")
     for level in (4, 6, 8):
         rows.append(
             bake_row(
-                "GlassVaseFlowers leaves", gvf.uvs, gvf.indices, gvf.alpha, level, 4, args.repeat, baseline=level == 6
+                "GlassVaseFlowers leaves",
+                gvf.uvs,
+                gvf.indices,
+                gvf.alpha,
+                level,
+                4,
+                args.repeat,
+                baseline=brute and level == 6,
             )
         )
     one = np.array([[0, 0], [1, 0], [0, 1]], np.float32)
@@ -131,7 +140,7 @@ def main() -> None:
                 level,
                 4,
                 args.repeat,
-                baseline=level <= 10,
+                baseline=brute and level <= 10,
             )
         )
     t1, t2, a = timed_pair(

@@ -107,8 +107,8 @@ class TriangleBaker {
   // Bilinear: the state the cell maps (Texture::cell_side) prove over the triangle's cells of
   // the centre grid (those bound() reads the texels of, padded) in every texture: T or O; 2
   // when they show those texels on both sides, so bound() would say 2 too; 3 when they cannot
-  // tell (outside the image, wide, float texels on both sides or NaN, a padded cell): then
-  // bound() decides. Also reports the footprint's size, as bound() does.
+  // tell (outside the image, wide, under a texel wide, float texels on both sides or NaN, a
+  // padded cell): then bound() decides. Also reports the footprint's size, as bound() does.
   int cells(UV a, UV b, UV c, double& extent) const {
     int s = -1;
     bool unknown = false;
@@ -118,6 +118,10 @@ class TriangleBaker {
       const double y0 = std::min(std::min(pa.y, pb.y), pc.y), y1 = std::max(std::max(pa.y, pb.y), pc.y);
       extent = std::max(extent, std::max(x1 - x0, y1 - y0));
       if (s == 2) continue;
+      if (std::max(x1 - x0, y1 - y0) < 1.0) {  // under a texel: they rarely tell, bound() is as cheap
+        unknown = true;
+        continue;
+      }
       constexpr double kFar = 1e15;  // (and NaN): no conversion to integers out of range
       if (!(x0 > -kFar && x1 < kFar && y0 > -kFar && y1 < kFar)) {
         unknown = true;
@@ -126,11 +130,12 @@ class TriangleBaker {
       // bound()'s cells, padded as the box bound is (a texel point may be rounded): a
       // superset; where the pad adds a cell, only a proof counts, else bound() decides
       const double pad = 1e-9 * (1.0 + std::abs(x0) + std::abs(x1) + std::abs(y0) + std::abs(y1));
-      const double i0 = ffloor(x0 - 0.5), i1 = ffloor(x1 - 0.5), j0 = ffloor(y0 - 0.5), j1 = ffloor(y1 - 0.5);
       const double pi0 = ffloor(x0 - 0.5 - pad), pi1 = ffloor(x1 - 0.5 + pad);
       const double pj0 = ffloor(y0 - 0.5 - pad), pj1 = ffloor(y1 - 0.5 + pad);
       int k = t.cell_side(int64_t(pi0), int64_t(pi1), int64_t(pj0), int64_t(pj1));
-      if (k == 2 && (pi0 != i0 || pi1 != i1 || pj0 != j0 || pj1 != j1)) k = 3;
+      if (k == 2 &&
+          (pi0 != ffloor(x0 - 0.5) || pi1 != ffloor(x1 - 0.5) || pj0 != ffloor(y0 - 0.5) || pj1 != ffloor(y1 - 0.5)))
+        k = 3;
       if (k == 2 && !t.texels_u8()) k = 3;  // (a NaN float texel: bound() decides, as before)
       if (k == 3)
         unknown = true;

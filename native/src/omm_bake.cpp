@@ -1,11 +1,13 @@
 // Opacity micromap baker (see microbake/omm.h and ../shared/spec/opacity.md).
 //
 // Per distinct (UV triangle, level): a depth-first walk of the bird-curve hierarchy. A
-// node whose texel footprint is uniform in the min/max pyramids fills its whole range of
-// leaves (a subtree is a contiguous index range) with T or O; otherwise it splits, and at
-// the target level the leaf is classified exactly from the alpha's minimum and maximum over
-// the micro-triangle (omm_exact.h; the texture and its pyramid: omm_texture.h). So the work
-// follows the contour: uniform regions end high up.
+// node proven uniform (by the per-cell side maps, the box bound, the min/max pyramids or the
+// exact test) fills its whole range of leaves (a subtree is a contiguous index range) with T
+// or O; otherwise it splits, and at the target level the leaf is classified exactly from the
+// alpha's minimum and maximum over the micro-triangle (omm_exact.h; the texture, its
+// pyramid and cell maps: omm_texture.h). So the work follows the contour: uniform regions
+// end high up. bake() runs in phases: check, distinct bakes, rasterize, output blocks,
+// distinct blocks and layout, outputs.
 
 #include <algorithm>
 #include <array>

@@ -1,6 +1,7 @@
 // Internal to native/src (omm_bake.cpp): one alpha image as the OMM baker samples it —
 // addressing (wrap, mirror, clamp, border, mirror-once) per axis over integer texel indices,
-// and a min/max pyramid built per tile on first use, shared by the call's threads. Header
+// a min/max pyramid and per-cell side bit maps, each built per tile on first use, shared by
+// the call's threads. Header
 // only: the baker's hot loops call into it per node.
 #pragma once
 

@@ -14,9 +14,10 @@
 // (both exact in double), values within rounding of the cutoff are re-evaluated with
 // error-free arithmetic, and a point exactly at the cutoff is transparent under Greater,
 // opaque under GreaterEqual; a value that cannot be placed exactly makes the micro-triangle
-// unknown. Uniform regions are resolved high in the bird-curve hierarchy from min/max
-// pyramids of the texels (built per tile on first use, so a call pays for the texels its
-// triangles reach), so the work follows the alpha contour.
+// unknown. Uniform regions are resolved high in the bird-curve hierarchy from per-cell side
+// maps (a bilinear cell's four texels all on one side) and min/max pyramids of the texels
+// (both built per tile on first use, so a call pays for the texels its triangles reach) and
+// by a conservative box bound of the surface, so the work follows the alpha contour.
 #pragma once
 
 #include <cstddef>
